@@ -1,0 +1,1 @@
+"""Runway Tracker: the runway-side station (vision, geometry, tracking, guidance, adapters, api)."""

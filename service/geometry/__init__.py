@@ -1,0 +1,1 @@
+"""Pinhole geometry: pixels <-> rays, subtended angle, range and camera-frame position."""
