@@ -29,13 +29,11 @@ def undistort_to_normalized(cam: CameraIntrinsics, uv_px: FloatArray) -> FloatAr
         k = cam.camera_matrix
         out = (pts.reshape(-1, 2) - [k[0, 2], k[1, 2]]) / [k[0, 0], k[1, 1]]
         return np.asarray(out, dtype=np.float64)
-    und = cv2.undistortPointsIter(
+    und = cv2.undistortPoints(
         pts,
         cam.camera_matrix,
         cam.dist_coeffs,
-        None,
-        None,
-        (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12),
+        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12),
     )
     return np.asarray(und, dtype=np.float64).reshape(-1, 2)
 
