@@ -1,0 +1,1 @@
+"""Tracking: the filter over camera fixes, track management and integrity."""

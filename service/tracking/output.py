@@ -1,0 +1,83 @@
+"""What the core chain hands to every consumer (CSV writer, API, recorder, uplink).
+
+Fields may be added; none may be renamed (the API, recorder and uplink read them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class TrackStatus(StrEnum):
+    SEARCHING = "searching"
+    TENTATIVE = "tentative"
+    CONFIRMED = "confirmed"
+    COASTING = "coasting"
+    LOST = "lost"
+
+
+@dataclass(frozen=True, slots=True)
+class WingspanMeasurement:
+    """The two wing tips found in one frame.
+
+    tips_uv: (2, 2) float64 distorted pixel coordinates, row 0 the left-most tip.
+    span_px: distance between the tips in pixels. quality: 0..1 (1 = clean, sharp, unoccluded).
+    sigma_span_px: 1-sigma uncertainty of span_px.
+    """
+
+    tips_uv: FloatArray
+    span_px: float
+    sigma_span_px: float
+    quality: float
+
+
+@dataclass(frozen=True, slots=True)
+class CameraFix:
+    """One frame's position measurement in the camera frame (x right, y down, z forward).
+
+    pos_cam_m: (3,) wing-tip midpoint, metres. cov_cam_m2: (3, 3) covariance, m^2.
+    range_m: measured range to the midpoint; sigma_range_m its 1-sigma.
+    """
+
+    t_s: float
+    pos_cam_m: FloatArray
+    cov_cam_m2: FloatArray
+    range_m: float
+    sigma_range_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class TrackOutput:
+    """The chain's output for one frame.
+
+    valid: True only when pos_cam_m is a position the station stands behind (confirmed
+    track, integrity within limits). When False, consumers must not use the position for
+    guidance; it may still be shown, marked invalid.
+    pos_cam_m, vel_cam_mps: (3,) filtered state in the camera frame; cov_cam_m2: (3, 3)
+    position covariance; None when there is no track.
+    protection_level_m: integrity bound on the position error (None without a track).
+    measurement / fix: the raw measurement of this frame (None if nothing measured).
+    gate_xyxy: the search window used this frame (None = whole frame).
+    """
+
+    seq: int
+    t_s: float
+    valid: bool
+    status: TrackStatus
+    pos_cam_m: FloatArray | None = None
+    vel_cam_mps: FloatArray | None = None
+    cov_cam_m2: FloatArray | None = None
+    protection_level_m: float | None = None
+    measurement: WingspanMeasurement | None = None
+    fix: CameraFix | None = None
+    gate_xyxy: tuple[int, int, int, int] | None = None
+
+    @property
+    def range_m(self) -> float | None:
+        return None if self.pos_cam_m is None else float(np.linalg.norm(self.pos_cam_m))
