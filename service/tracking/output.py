@@ -77,6 +77,9 @@ class TrackOutput:
     measurement: WingspanMeasurement | None = None
     fix: CameraFix | None = None
     gate_xyxy: tuple[int, int, int, int] | None = None
+    # (3, 3) velocity covariance in the camera frame, (m/s)^2; None when the tracker has none
+    # (the uplink then reports no speed accuracy rather than inventing one).
+    cov_vel_cam_m2ps2: FloatArray | None = None
 
     @property
     def range_m(self) -> float | None:
