@@ -1,0 +1,262 @@
+"""The core chain as one explicit state and one step function (paper B, sections 2.1-2.2).
+
+    state = initial_state(cam, cfg)
+    for frame in source:
+        state, out = step(state, frame)
+
+`step` is pure: it never opens files or reads the clock (the frame carries its timestamp),
+and it never modifies the state it is given (the background array is replaced, not written).
+Stages: background -> difference -> noise-derived threshold -> mask -> target selection ->
+sub-pixel wing tips -> pinhole range and position -> track stage (replaceable, see
+service/tracking/tracker.py).
+
+Speed: once tracking, only a gated window around the prediction is converted to grey,
+differenced and searched; the full-frame background is refreshed every
+`bg_update_every` frames (with the equivalent blending weight), so the per-frame cost does not
+grow with the image size.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from calibration.camera_file import CameraIntrinsics
+from service.frame import Frame
+from service.geometry.pinhole import project_points
+from service.geometry.wingspan_range import fix_from_measurement
+from service.tracking.output import CameraFix, TrackOutput, TrackStatus, WingspanMeasurement
+from service.tracking.tracker import CvTracker, TrackStage, TrackState, protection_level_m
+from service.vision.background import (
+    BackgroundModel,
+    BoxXYXY,
+    init_background,
+    to_gray,
+    update_background,
+)
+from service.vision.foreground import difference, foreground_mask, robust_noise_sigma
+from service.vision.target import Candidate, Expectation, find_candidates, select_target
+from service.vision.wingtips import measure_wingtips
+
+
+@dataclass(frozen=True, slots=True)
+class ChainConfig:
+    """Tuning of the chain. wingspan_m is the only required field.
+
+    bg_alpha_per_s: background blending rate (fraction of the new frame per second of video);
+    bg_update_every: frames between full-frame background refreshes; init_median_px: window
+    of the spatial first background; k_sigma / k_sigma_high: low / high thresholds in units
+    of the difference noise; min_threshold: floor of the low threshold (grey levels);
+    min_pixels: smallest component; link_px: gap joined between pieces of one aircraft;
+    min_range_m / max_range_m: plausible ranges (bound the span in pixels while searching);
+    gate_scale / gate_margin_px: gated search window half size = scale * predicted span +
+    margin; keep_margin_px: margin of the frozen background box around the target;
+    min_quality: measurements below are not used as fixes; tracker: the track stage.
+    """
+
+    wingspan_m: float
+    bg_alpha_per_s: float = 0.3
+    bg_update_every: int = 8
+    init_median_px: int = 31
+    k_sigma: float = 3.5
+    k_sigma_high: float = 6.0
+    min_threshold: float = 3.0
+    min_pixels: int = 3
+    link_px: int = 5
+    min_range_m: float = 15.0
+    max_range_m: float = 6000.0
+    gate_scale: float = 1.0
+    gate_margin_px: float = 24.0
+    keep_margin_px: int = 12
+    min_quality: float = 0.05
+    tracker: TrackStage = field(default_factory=CvTracker)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.wingspan_m) and self.wingspan_m > 0):
+            raise ValueError(f"wingspan_m must be a positive number, got {self.wingspan_m}")
+
+
+@dataclass(frozen=True, slots=True)
+class ChainState:
+    """Everything that changes over time: the background model and the track.
+
+    bg: None until the first frame; track: None while searching; last_t_s: timestamp of the
+    previous frame (None before the first); keep_box: the target's box frozen in the
+    background; frames: frames stepped so far.
+    """
+
+    cam: CameraIntrinsics
+    cfg: ChainConfig
+    bg: BackgroundModel | None = None
+    track: TrackState | None = None
+    last_t_s: float | None = None
+    keep_box: BoxXYXY | None = None
+    frames: int = 0
+
+
+def initial_state(cam: CameraIntrinsics, cfg: ChainConfig) -> ChainState:
+    """A chain that has seen nothing: no background, no track."""
+    return ChainState(cam, cfg)
+
+
+def reset_background(state: ChainState) -> ChainState:
+    """Forget the background (it is rebuilt from the next frame); the track is kept."""
+    return replace(state, bg=None, keep_box=None)
+
+
+def _grow(box: BoxXYXY, margin: int, size_wh: tuple[int, int]) -> BoxXYXY:
+    x0, y0, x1, y1 = box
+    w, h = size_wh
+    return (max(0, x0 - margin), max(0, y0 - margin), min(w, x1 + margin), min(h, y1 + margin))
+
+
+def _expectation(
+    state: ChainState, track: TrackState, t_s: float, size_wh: tuple[int, int]
+) -> tuple[Expectation, BoxXYXY] | None:
+    """Predicted centre, span and the gated window, or None if the prediction is unusable."""
+    pred = state.cfg.tracker.predict(track, t_s)
+    pos = pred.pos_cam_m
+    if not pos[2] > 1.0:
+        return None
+    uv = project_points(state.cam, pos.reshape(1, 3))[0]
+    range_m = float(np.linalg.norm(pos))
+    span_px = math.sqrt(state.cam.fx * state.cam.fy) * state.cfg.wingspan_m / range_m
+    # Position uncertainty in pixels widens the window when coasting.
+    sig_px = math.sqrt(float(np.trace(pred.cov_cam_m2))) * state.cam.fx / range_m
+    half = state.cfg.gate_scale * span_px + state.cfg.gate_margin_px + 3.0 * min(sig_px, 200.0)
+    w, h = size_wh
+    x0, y0 = int(max(0, uv[0] - half)), int(max(0, uv[1] - half))
+    x1, y1 = int(min(w, uv[0] + half + 1)), int(min(h, uv[1] + half + 1))
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return None
+    return Expectation(uv, span_px, half), (x0, y0, x1, y1)
+
+
+def _span_bounds(state: ChainState) -> tuple[float, float]:
+    f_b = math.sqrt(state.cam.fx * state.cam.fy) * state.cfg.wingspan_m
+    return f_b / state.cfg.max_range_m, f_b / state.cfg.min_range_m
+
+
+def _measure(
+    state: ChainState,
+    bg: BackgroundModel,
+    frame: Frame,
+    gate: BoxXYXY | None,
+    expect: Expectation | None,
+) -> tuple[Candidate | None, WingspanMeasurement | None, float]:
+    """Detect and measure in the window; returns (target, measurement, measured noise)."""
+    cfg = state.cfg
+    w, h = frame.size_wh
+    x0, y0, x1, y1 = gate if gate is not None else (0, 0, w, h)
+    gray = to_gray(frame.image[y0:y1, x0:x1])
+    diff = difference(gray, bg.mean[y0:y1, x0:x1])
+    noise = bg.noise_sigma if gate is not None else robust_noise_sigma(diff)
+    sigma = max(noise, 0.5)
+    fg = foreground_mask(diff, sigma, cfg.k_sigma, cfg.min_threshold, (x0, y0))
+    high = max(cfg.k_sigma_high * sigma, cfg.min_threshold * cfg.k_sigma_high / cfg.k_sigma)
+    cands = find_candidates(fg, cfg.min_pixels, high, cfg.link_px)
+    target = select_target(cands, _span_bounds(state), expect)
+    if target is None:
+        return None, None, noise
+    meas = measure_wingtips(diff, (x0, y0), target, sigma)
+    if meas is None or meas.quality < cfg.min_quality:
+        return target, None, noise
+    return target, meas, noise
+
+
+def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
+    """Advance the chain by one frame. Returns the new state and this frame's output."""
+    cfg = state.cfg
+    t_s = float(frame.t_capture_s)
+    size_wh = frame.size_wh
+    bg = state.bg
+    if bg is None or bg.size_wh != size_wh:
+        gray = to_gray(frame.image)
+        bg0 = init_background(gray, cfg.init_median_px, 2.0)
+        noise = robust_noise_sigma(difference(gray, bg0.mean))
+        bg = BackgroundModel(bg0.mean, noise, 0)
+
+    track = state.track
+    expect: Expectation | None = None
+    gate: BoxXYXY | None = None
+    if track is not None:
+        eg = _expectation(state, track, t_s, size_wh)
+        if eg is not None:
+            expect, gate = eg
+
+    target, meas, noise = _measure(state, bg, frame, gate, expect)
+    fix: CameraFix | None = None
+    if meas is not None:
+        fix = fix_from_measurement(state.cam, meas, cfg.wingspan_m, t_s)
+    new_track = cfg.tracker.advance(track, fix, t_s)
+
+    keep = state.keep_box
+    if target is not None:
+        margin = max(cfg.keep_margin_px, int(0.3 * (target.bbox_xyxy[2] - target.bbox_xyxy[0])))
+        keep = _grow(target.bbox_xyxy, margin, size_wh)
+    elif new_track is None:
+        keep = None
+    bg = _maybe_update_background(
+        state, bg=bg, frame=frame, keep=keep, noise=noise, noise_is_fresh=gate is None
+    )
+
+    out = _output(frame, t_s=t_s, track=new_track, meas=meas, fix=fix, gate=gate)
+    new_state = ChainState(state.cam, cfg, bg, new_track, t_s, keep, state.frames + 1)
+    return new_state, out
+
+
+def _maybe_update_background(
+    state: ChainState,
+    *,
+    bg: BackgroundModel,
+    frame: Frame,
+    keep: BoxXYXY | None,
+    noise: float,
+    noise_is_fresh: bool,
+) -> BackgroundModel:
+    """Blend the frame into the background every bg_update_every frames (full frame)."""
+    cfg = state.cfg
+    n = bg.frames_since_update + 1
+    sigma = 0.8 * bg.noise_sigma + 0.2 * noise if noise_is_fresh else bg.noise_sigma
+    if n < cfg.bg_update_every:
+        return BackgroundModel(bg.mean, sigma, n)
+    dt = 1.0 / 30.0
+    if state.last_t_s is not None:
+        dt = max(1e-3, float(frame.t_capture_s) - state.last_t_s)
+    alpha = min(1.0, 1.0 - (1.0 - min(cfg.bg_alpha_per_s * dt, 1.0)) ** n)
+    gray = to_gray(frame.image)
+    new = update_background(bg, gray, alpha, () if keep is None else (keep,))
+    fresh = robust_noise_sigma(difference(gray, new.mean))
+    return BackgroundModel(new.mean, 0.7 * sigma + 0.3 * fresh, 0)
+
+
+def _output(
+    frame: Frame,
+    *,
+    t_s: float,
+    track: TrackState | None,
+    meas: WingspanMeasurement | None,
+    fix: CameraFix | None,
+    gate: BoxXYXY | None,
+) -> TrackOutput:
+    if track is None:
+        return TrackOutput(
+            frame.seq, t_s, False, TrackStatus.SEARCHING, measurement=meas, fix=fix, gate_xyxy=gate
+        )
+    cov = track.p[:3, :3].copy()
+    return TrackOutput(
+        seq=frame.seq,
+        t_s=t_s,
+        valid=track.status == TrackStatus.CONFIRMED,
+        status=track.status,
+        pos_cam_m=track.x[:3].copy(),
+        vel_cam_mps=track.x[3:].copy(),
+        cov_cam_m2=cov,
+        protection_level_m=protection_level_m(cov),
+        measurement=meas,
+        fix=fix,
+        gate_xyxy=gate,
+        cov_vel_cam_m2ps2=track.p[3:, 3:].copy(),
+    )

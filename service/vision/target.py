@@ -1,0 +1,166 @@
+"""Target selection: which foreground component is the aircraft (paper B section 2.1, step 3).
+
+Not merely the largest blob: a candidate is scored by its shape (a wing line is long and
+thin), by a size consistent with the wingspan at a plausible range, by its contrast mass and,
+once tracking, by its agreement with the predicted position and span.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from service.vision.foreground import ForegroundMask
+
+FloatArray = npt.NDArray[np.float64]
+
+# Components examined per frame, largest contrast mass first (clouds can break into many).
+MAX_COMPONENTS = 40
+
+
+@dataclass(frozen=True, slots=True)
+class Candidate:
+    """One foreground component, in full-frame pixel coordinates.
+
+    bbox_xyxy: integer box (x1, y1 exclusive). crude_tips_uv: (2, 2) the extreme pixels along
+    the major axis, row 0 the left-most. span_px: their distance. thickness_px: extent across
+    the axis. mass: sum of |diff| over the component (grey levels x pixels). pixels_uv: (N, 2)
+    the component's pixel centres.
+    """
+
+    bbox_xyxy: tuple[int, int, int, int]
+    crude_tips_uv: FloatArray
+    span_px: float
+    thickness_px: float
+    mass: float
+    peak: float
+    pixels_uv: FloatArray
+
+    @property
+    def centre_uv(self) -> FloatArray:
+        return np.asarray(self.crude_tips_uv.mean(axis=0), dtype=np.float64)
+
+    @property
+    def aspect(self) -> float:
+        return self.span_px / max(self.thickness_px, 1.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Expectation:
+    """What the track predicts: centre (u, v) in pixels, span in pixels, gate radius in pixels."""
+
+    centre_uv: FloatArray
+    span_px: float
+    radius_px: float
+
+
+def _principal_extremes(pix: FloatArray) -> tuple[FloatArray, float, float]:
+    """(N, 2) pixels -> crude tips (2, 2) along the major axis, span and thickness in pixels."""
+    mean = pix.mean(axis=0)
+    d = pix - mean
+    if len(pix) >= 2:
+        cov = d.T @ d / len(pix)
+        w, v = np.linalg.eigh(cov)
+        axis = v[:, int(np.argmax(w))]
+    else:
+        axis = np.array([1.0, 0.0])
+    if axis[0] < 0:
+        axis = -axis
+    s = d @ axis
+    tips = np.array([pix[int(np.argmin(s))], pix[int(np.argmax(s))]], dtype=np.float64)
+    # Re-derive the axis from the tips (dihedral wings bend the principal axis away).
+    e = tips[1] - tips[0]
+    n_e = float(np.hypot(e[0], e[1]))
+    if n_e > 0:
+        e = e / n_e
+        s = d @ e
+        tips = np.array([pix[int(np.argmin(s))], pix[int(np.argmax(s))]], dtype=np.float64)
+    normal = np.array([-e[1], e[0]])
+    t = d @ normal
+    span = float(np.hypot(*(tips[1] - tips[0]))) + 1.0
+    thickness = float(t.max() - t.min()) + 1.0
+    if tips[0, 0] > tips[1, 0]:
+        tips = tips[::-1].copy()
+    return tips, span, thickness
+
+
+def find_candidates(
+    fg: ForegroundMask, min_pixels: int, high_threshold: float, link_px: int
+) -> list[Candidate]:
+    """Connected components of the mask (joined over gaps up to link_px) worth measuring.
+
+    A component is kept when it has at least min_pixels mask pixels and one pixel whose
+    |diff| exceeds high_threshold (hysteresis against noise).
+    """
+    k = max(1, link_px) | 1
+    linked = cv2.dilate(fg.mask, np.ones((k, k), np.uint8)) if k > 1 else fg.mask
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(linked, connectivity=8)
+    if n <= 1:
+        return []
+    order = np.argsort(-stats[1:, cv2.CC_STAT_AREA])[: MAX_COMPONENTS * 4] + 1
+    absd = np.abs(fg.diff)
+    ox, oy = fg.origin_xy
+    out: list[Candidate] = []
+    for i in order:
+        x, y, w, h = (int(stats[i, j]) for j in range(4))
+        sub_l = labels[y : y + h, x : x + w] == i
+        sub_m = sub_l & (fg.mask[y : y + h, x : x + w] > 0)
+        ys, xs = np.nonzero(sub_m)
+        if len(xs) < min_pixels:
+            continue
+        vals = absd[y : y + h, x : x + w][ys, xs]
+        peak = float(vals.max())
+        if peak < high_threshold:
+            continue
+        pix = np.column_stack([xs + x + ox, ys + y + oy]).astype(np.float64)
+        tips, span, thick = _principal_extremes(pix)
+        out.append(
+            Candidate(
+                (x + ox, y + oy, x + w + ox, y + h + oy),
+                tips,
+                span,
+                thick,
+                float(vals.sum()),
+                peak,
+                pix,
+            )
+        )
+        if len(out) >= MAX_COMPONENTS:
+            break
+    return out
+
+
+def score_candidate(
+    c: Candidate, span_range_px: tuple[float, float], expect: Expectation | None
+) -> float | None:
+    """Higher is better; None when the candidate cannot be the aircraft."""
+    lo, hi = span_range_px
+    if not lo <= c.span_px <= hi:
+        return None
+    score = math.log(max(c.mass, 1.0)) + 2.0 * min(c.aspect, 6.0) / 6.0
+    if expect is not None:
+        dist = float(np.hypot(*(c.centre_uv - expect.centre_uv)))
+        if dist > expect.radius_px:
+            return None
+        size_ratio = math.log(c.span_px / max(expect.span_px, 1.0))
+        if abs(size_ratio) > math.log(2.0):
+            return None
+        score -= 4.0 * (dist / expect.radius_px) ** 2 + 8.0 * size_ratio**2
+    return score
+
+
+def select_target(
+    cands: list[Candidate], span_range_px: tuple[float, float], expect: Expectation | None
+) -> Candidate | None:
+    """The best-scoring candidate, or None when none is plausible."""
+    best: Candidate | None = None
+    best_score = -math.inf
+    for c in cands:
+        s = score_candidate(c, span_range_px, expect)
+        if s is not None and s > best_score:
+            best, best_score = c, s
+    return best

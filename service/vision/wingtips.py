@@ -1,0 +1,170 @@
+"""Sub-pixel wing-tip end points (paper B section 2.1, step 3, Fig. 10).
+
+Paper B takes the left-most and right-most end points of the binary blob and the "diagonal"
+between them (so bank is handled). Binary end points are quantised to a pixel and biased by
+the threshold; here each end point is refined from the grey-level profile instead.
+
+Area method, per tip: sample the signed difference on a grid aligned with the wing axis
+(s outward along the axis, t across it), sum across the wing to get the profile p(s), and
+take the plateau P just inside the tip. For an anti-aliased (or blurred) edge the integral of
+p/P from a point s_a inside the plateau to beyond the edge equals the distance from s_a to
+the edge, whatever the (normalised) point-spread function:
+
+    s_tip = (s_a - 1/2) + sum_{s >= s_a} p(s) / P
+
+Noise in the difference integrates to zero mean, so the estimate is unbiased, and its
+variance follows from the number of summed pixels (sigma_s = sigma_n sqrt(N) / P).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from service.tracking.output import WingspanMeasurement
+from service.vision.background import F32Array
+from service.vision.target import Candidate
+
+FloatArray = npt.NDArray[np.float64]
+
+# Samples beyond the crude tip that the edge's blur skirt may reach.
+OUTER_SAMPLES = 5
+# Floor on the span sigma: what the model cannot know (PSF asymmetry, compression).
+SIGMA_SPAN_FLOOR_PX = 0.05
+
+
+@dataclass(frozen=True, slots=True)
+class TipEstimate:
+    """One refined tip: uv (2,) frame pixels, sigma_s_px along the axis, snr of the plateau."""
+
+    uv: FloatArray
+    sigma_s_px: float
+    snr: float
+
+
+def _sample_grid(
+    diff: F32Array, origin_xy: tuple[int, int], grid_uv: FloatArray
+) -> npt.NDArray[np.float32]:
+    """Bilinear samples of diff at (..., 2) frame pixel positions; outside the window -> 0."""
+    ox, oy = origin_xy
+    mx = (grid_uv[..., 0] - ox).astype(np.float32)
+    my = (grid_uv[..., 1] - oy).astype(np.float32)
+    out = cv2.remap(diff, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    return np.asarray(out, dtype=np.float32)
+
+
+def refine_tip(
+    diff: F32Array,
+    origin_xy: tuple[int, int],
+    *,
+    crude_uv: FloatArray,
+    outward: FloatArray,
+    half_width_px: int,
+    inner_px: int,
+    noise_sigma: float,
+) -> TipEstimate | None:
+    """Refine one tip by the area method; None when the plateau is not above the noise.
+
+    crude_uv: (2,) the binary end point; outward: (2,) unit vector along the wing, away from
+    the aircraft; half_width_px: half the across-wing window; inner_px: plateau length.
+    """
+    normal = np.array([-outward[1], outward[0]])
+    s = np.arange(-inner_px, OUTER_SAMPLES + 1, dtype=np.float64)
+    t = np.arange(-half_width_px, half_width_px + 1, dtype=np.float64)
+    grid = (
+        crude_uv[None, None, :]
+        + s[:, None, None] * outward[None, None, :]
+        + t[None, :, None] * normal[None, None, :]
+    )  # (n_s, n_t, 2)
+    patch = _sample_grid(diff, origin_xy, grid).astype(np.float64)  # (n_s, n_t)
+    inner = patch[s <= -2]
+    sign = 1.0 if inner.sum() >= 0 else -1.0
+    profile = sign * patch.sum(axis=1)  # (n_s,)
+    plateau_idx = (s <= -2) & (s >= -inner_px)
+    plateau = float(np.median(profile[plateau_idx]))
+    n_t = len(t)
+    snr = plateau / max(noise_sigma * math.sqrt(n_t), 1e-6)
+    if plateau <= 0 or snr < 1.5:
+        return None
+    s_a = -2.0
+    tail = s >= s_a
+    s_tip = (s_a - 0.5) + float(profile[tail].sum()) / plateau
+    # Across-wing centre of the tip region, from the inner part of the profile.
+    w_t = np.clip(sign * patch[(s <= 0) & (s >= -inner_px)].sum(axis=0), 0.0, None)
+    t_c = float((w_t * t).sum() / w_t.sum()) if w_t.sum() > 0 else 0.0
+    n_tail = int(tail.sum()) * n_t
+    sigma_s = noise_sigma * math.sqrt(n_tail) / plateau
+    # The plateau itself is noisy: relative error scales the integrated distance.
+    n_plat = int(plateau_idx.sum())
+    rel_plateau = noise_sigma * math.sqrt(n_t) / plateau / math.sqrt(max(n_plat, 1))
+    sigma_s = math.hypot(sigma_s, rel_plateau * (s_tip - s_a + 0.5))
+    uv = crude_uv + s_tip * outward + t_c * normal
+    return TipEstimate(np.asarray(uv, dtype=np.float64), float(sigma_s), float(snr))
+
+
+def _half_width(cand: Candidate, tip: FloatArray, axis: FloatArray, inner_px: int) -> int:
+    """Across-wing half window: the mask's extent near this tip plus a blur margin."""
+    d = cand.pixels_uv - tip
+    s = d @ axis
+    near = np.abs(s) <= inner_px + 1
+    if not np.any(near):
+        return 3
+    normal = np.array([-axis[1], axis[0]])
+    t = np.abs(d[near] @ normal)
+    return int(min(3 + math.ceil(float(t.max())), 15))
+
+
+def measure_wingtips(
+    diff: F32Array,
+    origin_xy: tuple[int, int],
+    cand: Candidate,
+    noise_sigma: float,
+    iterations: int = 2,
+) -> WingspanMeasurement | None:
+    """Refined tips of a candidate: tips_uv (2, 2), span and its sigma in pixels, quality 0..1.
+
+    Falls back to None when either tip has no usable grey-level plateau.
+    """
+    tips = cand.crude_tips_uv.copy()
+    est: tuple[TipEstimate, TipEstimate] | None = None
+    for _ in range(iterations):
+        e = tips[1] - tips[0]
+        n_e = float(np.hypot(e[0], e[1]))
+        if n_e < 1.0:
+            return None
+        axis = e / n_e
+        inner = int(np.clip(round(0.12 * n_e), 3, 30))
+        left = refine_tip(
+            diff,
+            origin_xy,
+            crude_uv=cand.crude_tips_uv[0],
+            outward=-axis,
+            half_width_px=_half_width(cand, cand.crude_tips_uv[0], axis, inner),
+            inner_px=inner,
+            noise_sigma=noise_sigma,
+        )
+        right = refine_tip(
+            diff,
+            origin_xy,
+            crude_uv=cand.crude_tips_uv[1],
+            outward=axis,
+            half_width_px=_half_width(cand, cand.crude_tips_uv[1], axis, inner),
+            inner_px=inner,
+            noise_sigma=noise_sigma,
+        )
+        if left is None or right is None:
+            return None
+        est = (left, right)
+        tips = np.array([left.uv, right.uv])
+    assert est is not None
+    span = float(np.hypot(*(tips[1] - tips[0])))
+    sigma_span = math.sqrt(est[0].sigma_s_px ** 2 + est[1].sigma_s_px ** 2 + SIGMA_SPAN_FLOOR_PX**2)
+    snr = min(est[0].snr, est[1].snr)
+    quality = float(np.clip(snr / (snr + 5.0), 0.0, 1.0) * min(1.0, span / 12.0))
+    if tips[0, 0] > tips[1, 0]:
+        tips = tips[::-1].copy()
+    return WingspanMeasurement(tips, span, float(sigma_span), quality)
