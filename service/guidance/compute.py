@@ -143,6 +143,14 @@ def _ned_velocity(station: Station, pos_cam_m: FloatArray, vel_cam_mps: FloatArr
     return np.asarray(_ENU_TO_NED @ enu, dtype=np.float64)
 
 
+def ned_offset_m(from_lla: FloatArray, to_lla: FloatArray) -> FloatArray:
+    """(3,) NED vector between geodetic points [lat_deg, lon_deg, h_m], NED at from_lla."""
+    origin = GeodeticPoint(
+        lat_deg=float(from_lla[0]), lon_deg=float(from_lla[1]), height_m=float(from_lla[2])
+    )
+    return np.asarray(_ENU_TO_NED @ geodetic_to_enu(origin, to_lla), dtype=np.float64)
+
+
 def guidance_from_track(out: TrackOutput, station: Station) -> Guidance | None:
     """Guidance for one TrackOutput, or None when there is no track position at all.
 

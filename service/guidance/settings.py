@@ -94,6 +94,15 @@ class MavlinkSettings(BaseModel):
             description="never send guidance whose capture time is older than this at send, s",
         ),
     ] = 0.15
+    max_gap_s: Annotated[
+        float,
+        Field(
+            gt=0.0,
+            le=5.0,
+            description="a gap between consecutive good captures longer than this counts as a "
+            "loss (the hold-off starts again), s",
+        ),
+    ] = 0.5
     rearm_holdoff_s: Annotated[
         float,
         Field(
