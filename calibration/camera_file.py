@@ -229,3 +229,36 @@ def save_ros_camera(path: str | Path, cam: CameraIntrinsics, camera_name: str = 
         "projection_matrix": {"rows": 3, "cols": 4, "data": proj.reshape(-1).tolist()},
     }
     Path(path).write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+
+
+def save_opencv_camera_with_notes(
+    path: str | Path, cam: CameraIntrinsics, notes: dict[str, str | float | int]
+) -> None:
+    """save_opencv_camera plus extra scalar keys (e.g. the board SPEC and RMS) that the
+    loader ignores and plain cv2.FileStorage reads with getNode(key)."""
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    try:
+        fs.write("image_width", int(cam.image_size_wh[0]))
+        fs.write("image_height", int(cam.image_size_wh[1]))
+        fs.write("camera_matrix", cam.camera_matrix)
+        fs.write("distortion_coefficients", cam.dist_coeffs.reshape(1, -1))
+        for key, value in notes.items():
+            fs.write(key, float(value) if isinstance(value, float) else value)
+    finally:
+        fs.release()
+
+
+def read_camera_note(path: str | Path, key: str) -> str | None:
+    """A string note written by save_opencv_camera_with_notes, or None (also for ROS files)."""
+    p = Path(path)
+    if not p.is_file():
+        return None
+    text = p.read_text(encoding="utf-8", errors="ignore")
+    if "!!opencv-matrix" not in text and p.suffix.lower() not in (".xml", ".json"):
+        return None
+    fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
+    try:
+        node = fs.getNode(key)
+        return None if node.empty() or not node.isString() else str(node.string())
+    finally:
+        fs.release()
