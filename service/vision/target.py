@@ -88,6 +88,16 @@ def _principal_extremes(pix: FloatArray) -> tuple[FloatArray, float, float]:
     return tips, span, thickness
 
 
+def _drop_specks(mask: npt.NDArray[np.uint8], min_pixels: int) -> npt.NDArray[np.uint8]:
+    """The mask without components smaller than min_pixels (isolated noise pixels)."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n <= 1:
+        return mask
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_pixels
+    keep[0] = False
+    return np.where(keep[labels], np.uint8(255), np.uint8(0)).astype(np.uint8)
+
+
 def find_candidates(
     fg: ForegroundMask, min_pixels: int, high_threshold: float, link_px: int
 ) -> list[Candidate]:
@@ -96,8 +106,9 @@ def find_candidates(
     A component is kept when it has at least min_pixels mask pixels and one pixel whose
     |diff| exceeds high_threshold (hysteresis against noise).
     """
+    clean = _drop_specks(fg.mask, min_pixels)
     k = max(1, link_px) | 1
-    linked = cv2.dilate(fg.mask, np.ones((k, k), np.uint8)) if k > 1 else fg.mask
+    linked = cv2.dilate(clean, np.ones((k, k), np.uint8)) if k > 1 else clean
     n, labels, stats, _ = cv2.connectedComponentsWithStats(linked, connectivity=8)
     if n <= 1:
         return []
@@ -108,7 +119,7 @@ def find_candidates(
     for i in order:
         x, y, w, h = (int(stats[i, j]) for j in range(4))
         sub_l = labels[y : y + h, x : x + w] == i
-        sub_m = sub_l & (fg.mask[y : y + h, x : x + w] > 0)
+        sub_m = sub_l & (clean[y : y + h, x : x + w] > 0)
         ys, xs = np.nonzero(sub_m)
         if len(xs) < min_pixels:
             continue

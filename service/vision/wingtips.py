@@ -32,7 +32,9 @@ from service.vision.target import Candidate
 FloatArray = npt.NDArray[np.float64]
 
 # Samples beyond the crude tip that the edge's blur skirt may reach.
-OUTER_SAMPLES = 5
+OUTER_SAMPLES = 3
+# First sample of the integrated tail, relative to the crude (binary) end point.
+INNER_START = -2
 # Floor on the span sigma: what the model cannot know (PSF asymmetry, compression).
 SIGMA_SPAN_FLOOR_PX = 0.05
 
@@ -81,27 +83,27 @@ def refine_tip(
         + t[None, :, None] * normal[None, None, :]
     )  # (n_s, n_t, 2)
     patch = _sample_grid(diff, origin_xy, grid).astype(np.float64)  # (n_s, n_t)
-    inner = patch[s <= -2]
-    sign = 1.0 if inner.sum() >= 0 else -1.0
-    profile = sign * patch.sum(axis=1)  # (n_s,)
-    plateau_idx = (s <= -2) & (s >= -inner_px)
-    plateau = float(np.median(profile[plateau_idx]))
-    n_t = len(t)
-    snr = plateau / max(noise_sigma * math.sqrt(n_t), 1e-6)
+    plateau_idx = s <= INNER_START - 1
+    sign = 1.0 if patch[plateau_idx].sum() >= 0 else -1.0
+    # Matched across-wing weights: the mean cross profile of the plateau. A straight wing end
+    # is separable (c(s) g(t)), so the weighted profile keeps the area identity.
+    g = np.clip(sign * patch[plateau_idx].mean(axis=0), 0.0, None)  # (n_t,)
+    if g.max() <= 0:
+        return None
+    w_t = g / g.max()
+    profile = sign * patch @ w_t  # (n_s,)
+    plateau = float(profile[plateau_idx].mean())
+    n_eff = float((w_t**2).sum())
+    snr = plateau / max(noise_sigma * math.sqrt(n_eff), 1e-6)
     if plateau <= 0 or snr < 1.5:
         return None
-    s_a = -2.0
-    tail = s >= s_a
-    s_tip = (s_a - 0.5) + float(profile[tail].sum()) / plateau
-    # Across-wing centre of the tip region, from the inner part of the profile.
-    w_t = np.clip(sign * patch[(s <= 0) & (s >= -inner_px)].sum(axis=0), 0.0, None)
-    t_c = float((w_t * t).sum() / w_t.sum()) if w_t.sum() > 0 else 0.0
-    n_tail = int(tail.sum()) * n_t
-    sigma_s = noise_sigma * math.sqrt(n_tail) / plateau
-    # The plateau itself is noisy: relative error scales the integrated distance.
-    n_plat = int(plateau_idx.sum())
-    rel_plateau = noise_sigma * math.sqrt(n_t) / plateau / math.sqrt(max(n_plat, 1))
-    sigma_s = math.hypot(sigma_s, rel_plateau * (s_tip - s_a + 0.5))
+    tail = s >= INNER_START
+    s_tip = (INNER_START - 0.5) + float(profile[tail].sum()) / plateau
+    t_c = float((g * t).sum() / g.sum())
+    sigma_s = noise_sigma * math.sqrt(n_eff * int(tail.sum())) / plateau
+    # The plateau is noisy too: its relative error scales the integrated distance.
+    rel_plateau = noise_sigma * math.sqrt(n_eff / max(int(plateau_idx.sum()), 1)) / plateau
+    sigma_s = math.hypot(sigma_s, rel_plateau * (s_tip - INNER_START + 0.5))
     uv = crude_uv + s_tip * outward + t_c * normal
     return TipEstimate(np.asarray(uv, dtype=np.float64), float(sigma_s), float(snr))
 
@@ -123,7 +125,7 @@ def measure_wingtips(
     origin_xy: tuple[int, int],
     cand: Candidate,
     noise_sigma: float,
-    iterations: int = 2,
+    iterations: int = 3,
 ) -> WingspanMeasurement | None:
     """Refined tips of a candidate: tips_uv (2, 2), span and its sigma in pixels, quality 0..1.
 
@@ -137,22 +139,22 @@ def measure_wingtips(
         if n_e < 1.0:
             return None
         axis = e / n_e
-        inner = int(np.clip(round(0.12 * n_e), 3, 30))
+        inner = int(np.clip(round(0.25 * n_e), 4, 40))
         left = refine_tip(
             diff,
             origin_xy,
-            crude_uv=cand.crude_tips_uv[0],
+            crude_uv=tips[0],
             outward=-axis,
-            half_width_px=_half_width(cand, cand.crude_tips_uv[0], axis, inner),
+            half_width_px=_half_width(cand, tips[0], axis, inner),
             inner_px=inner,
             noise_sigma=noise_sigma,
         )
         right = refine_tip(
             diff,
             origin_xy,
-            crude_uv=cand.crude_tips_uv[1],
+            crude_uv=tips[1],
             outward=axis,
-            half_width_px=_half_width(cand, cand.crude_tips_uv[1], axis, inner),
+            half_width_px=_half_width(cand, tips[1], axis, inner),
             inner_px=inner,
             noise_sigma=noise_sigma,
         )

@@ -1,0 +1,229 @@
+"""`runway-tracker track VIDEO --camera CAMERA_FILE --wingspan METRES --out TRACK.csv`.
+
+Runs the core chain (service.pipeline) over a video file (or an image folder) and writes one
+CSV row per decoded frame. Columns:
+
+    frame, time_s, valid, range_m, x_m, y_m, z_m        the contract (position empty if invalid)
+    vx_mps, vy_mps, vz_mps, sigma_x_m, sigma_y_m, sigma_z_m, protection_level_m   the track
+    status, span_px, sigma_span_px, quality, meas_range_m, sigma_range_m,   this frame's
+    meas_x_m, meas_y_m, meas_z_m, tip_l_u, tip_l_v, tip_r_u, tip_r_v        raw measurement
+
+Exit 0 when done; bad input (missing or unreadable video, malformed camera file, wingspan not
+a positive number, camera image size different from the video's, unwritable output) raises
+InputError, which the CLI turns into a one-line message and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, TextIO
+
+from tqdm import tqdm
+
+from calibration.camera_file import CameraIntrinsics, load_camera
+from service.adapters.sources import ImageFolderSource, VideoFileSource
+from service.errors import InputError
+from service.pipeline import ChainConfig, initial_state, step
+from service.tracking.output import TrackOutput
+
+COLUMNS = (
+    "frame",
+    "time_s",
+    "valid",
+    "range_m",
+    "x_m",
+    "y_m",
+    "z_m",
+    "vx_mps",
+    "vy_mps",
+    "vz_mps",
+    "sigma_x_m",
+    "sigma_y_m",
+    "sigma_z_m",
+    "protection_level_m",
+    "status",
+    "span_px",
+    "sigma_span_px",
+    "quality",
+    "meas_range_m",
+    "sigma_range_m",
+    "meas_x_m",
+    "meas_y_m",
+    "meas_z_m",
+    "tip_l_u",
+    "tip_l_v",
+    "tip_r_u",
+    "tip_r_v",
+)
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "track",
+        help="track the aircraft in a video by its wingspan; write TRACK.csv",
+        description="Run the core chain (paper B) over a video and write one row per frame.",
+    )
+    p.add_argument("video", metavar="VIDEO", help="video file (or a folder of images)")
+    p.add_argument(
+        "--camera",
+        required=True,
+        metavar="CAMERA_FILE",
+        help="OpenCV FileStorage (YAML/XML/JSON) or ROS camera_info YAML",
+    )
+    p.add_argument(
+        "--wingspan",
+        required=True,
+        metavar="METRES",
+        help="the aircraft's wingspan in metres (> 0)",
+    )
+    p.add_argument("--out", required=True, metavar="TRACK.csv", help="output CSV file")
+    p.add_argument(
+        "--fps",
+        type=float,
+        default=None,
+        help="frame rate for an image folder without a timestamps.csv",
+    )
+    p.add_argument("--no-progress", action="store_true", help="never show the progress bar")
+    p.set_defaults(func=run)
+
+
+def parse_wingspan(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise InputError(f"--wingspan must be a positive number of metres, got {text!r}")
+    return value
+
+
+def _fmt(x: float | None, digits: int = 4) -> str:
+    return "" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def row_for(out: TrackOutput) -> list[str]:
+    """One CSV row (see COLUMNS) for one frame's output."""
+    pos = out.pos_cam_m if out.valid else None
+    vel = out.vel_cam_mps if out.valid else None
+    cov = out.cov_cam_m2 if out.valid else None
+    m, fix = out.measurement, out.fix
+    row = [str(out.seq), f"{out.t_s:.6f}", "1" if out.valid else "0"]
+    row.append(_fmt(out.range_m) if pos is not None else "")
+    row += [_fmt(float(v)) for v in pos] if pos is not None else ["", "", ""]
+    row += [_fmt(float(v)) for v in vel] if vel is not None else ["", "", ""]
+    if cov is not None:
+        row += [_fmt(math.sqrt(max(float(cov[i, i]), 0.0))) for i in range(3)]
+    else:
+        row += ["", "", ""]
+    row.append(_fmt(out.protection_level_m) if out.valid else "")
+    row.append(str(out.status))
+    row += [_fmt(m.span_px), _fmt(m.sigma_span_px), _fmt(m.quality)] if m else ["", "", ""]
+    row += [_fmt(fix.range_m), _fmt(fix.sigma_range_m)] if fix else ["", ""]
+    row += [_fmt(float(v)) for v in fix.pos_cam_m] if fix else ["", "", ""]
+    row += [_fmt(float(v), 3) for v in m.tips_uv.reshape(-1)] if m else ["", "", "", ""]
+    return row
+
+
+@contextmanager
+def _open_out(path: Path) -> Iterator[TextIO]:
+    try:
+        fh = path.open("w", newline="", encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"cannot write output file {path}: {exc.strerror}") from exc
+    try:
+        yield fh
+    finally:
+        fh.close()
+
+
+def _open_video(spec: str, fps: float | None) -> VideoFileSource | ImageFolderSource:
+    if Path(spec).is_dir():
+        return ImageFolderSource(spec, fps=fps)
+    return VideoFileSource(spec)
+
+
+def run(args: argparse.Namespace) -> int:
+    wingspan_m = parse_wingspan(str(args.wingspan))
+    cam = load_camera(args.camera)
+    out_path = Path(args.out)
+    with _open_video(str(args.video), args.fps) as src:
+        if cam.image_size_wh != src.size_wh:
+            w, h = cam.image_size_wh
+            vw, vh = src.size_wh
+            raise InputError(
+                f"camera file {args.camera} is for {w}x{h} images but the video is {vw}x{vh}"
+            )
+        with _open_out(out_path) as fh:
+            stats = _track(src, cam, wingspan_m, fh, show=not args.no_progress)
+    _summary(stats, src, out_path)
+    return 0
+
+
+def _track(
+    src: VideoFileSource | ImageFolderSource,
+    cam: CameraIntrinsics,
+    wingspan_m: float,
+    fh: TextIO,
+    *,
+    show: bool,
+) -> dict[str, float]:
+    writer = csv.writer(fh)
+    writer.writerow(COLUMNS)
+    state = initial_state(cam, ChainConfig(wingspan_m=wingspan_m))
+    total = src.expected_frames or None
+    bar = tqdm(
+        total=total,
+        unit="frame",
+        disable=not (show and sys.stderr.isatty()),
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+    n = n_valid = n_meas = 0
+    t0 = time.perf_counter()
+    first_valid: float | None = None
+    try:
+        while (frame := src.read()) is not None:
+            state, out = step(state, frame)
+            writer.writerow(row_for(out))
+            n += 1
+            n_meas += out.measurement is not None
+            if out.valid:
+                n_valid += 1
+                if first_valid is None:
+                    first_valid = out.t_s
+            bar.update(1)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - t0
+    return {
+        "frames": n,
+        "valid": n_valid,
+        "measured": n_meas,
+        "wall_s": wall,
+        "first_valid_s": math.nan if first_valid is None else first_valid,
+    }
+
+
+def _summary(
+    stats: dict[str, float], src: VideoFileSource | ImageFolderSource, out_path: Path
+) -> None:
+    n = int(stats["frames"])
+    frac = stats["valid"] / n if n else 0.0
+    fps = n / stats["wall_s"] if stats["wall_s"] > 0 else 0.0
+    lines = [
+        f"frames decoded      {n}",
+        f"corrupt / skipped   {src.corrupt_frames}",
+        f"measured            {int(stats['measured'])} ({stats['measured'] / max(n, 1):.1%})",
+        f"tracked (valid)     {int(stats['valid'])} ({frac:.1%})",
+        f"first valid at      {_fmt(stats['first_valid_s'], 2) or '-'} s",
+        f"speed               {fps:.1f} frames/s ({stats['wall_s']:.1f} s)",
+        f"track written to    {out_path}",
+    ]
+    print("\n".join(lines))
