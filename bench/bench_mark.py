@@ -1,0 +1,89 @@
+"""Paper A study and timing: prints the depression-angle table of docs/mark_range.md and the
+per-view time of rendering, measuring and solving.
+
+    .venv/bin/python bench/bench_mark.py
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from service.mark.exact import solve_exact
+from service.mark.measure import measure_mark
+from service.mark.render import render_mark
+from service.mark.study import (
+    SPAN_GOAL_PX,
+    run_study,
+    scenario_grid,
+    study_cameras,
+    summarise,
+)
+
+
+def _fmt(pair: tuple[float, float], digits: int) -> str:
+    med, mx = pair
+    if math.isnan(med):
+        return "-"
+    return f"{med:.{digits}f} / {mx:.{digits}f}"
+
+
+def print_table() -> None:
+    t0 = time.perf_counter()
+    rows = run_study()
+    dt = time.perf_counter() - t0
+    print(
+        "| depression (deg) | views | found | span >= 20 px | paper theta err (deg) "
+        "| paper GR err (%) | asin(y/x) GR err (%) | exact GR err (%) "
+        "| exact GR err, span >= 20 px (%) | exact theta err (deg) | h from D err (%) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for s in summarise(rows):
+        print(
+            f"| {s.depression_deg:g} | {s.views} | {s.found} | {s.views_span_ge_goal} "
+            f"| {_fmt(s.paper_theta_err_deg, 2)} | {_fmt(s.paper_gr_err_pct, 1)} "
+            f"| {_fmt(s.asin_gr_err_pct, 1)} | {_fmt(s.exact_gr_err_pct, 3)} "
+            f"| {_fmt(s.exact_gr_err_pct_span_ge_goal, 3)} | {_fmt(s.exact_theta_err_deg, 4)} "
+            f"| {_fmt(s.altitude_from_d_err_pct, 2)} |"
+        )
+    big = [r for r in rows if r.true_span_px >= SPAN_GOAL_PX]
+    worst = max(
+        (abs(r.exact_gr_err_pct) for r in big if r.exact_gr_err_pct is not None), default=math.nan
+    )
+    missed = sum(not r.found for r in big)
+    print(
+        f"\n{len(rows)} views in view ({len(big)} with span >= {SPAN_GOAL_PX:g} px, "
+        f"{missed} of them not found); worst exact GR error at span >= 20 px: {worst:.3f} %; "
+        f"study time {dt:.1f} s"
+    )
+
+
+def print_timing(n: int = 40) -> None:
+    cams = study_cameras()
+    scenarios = [s for s in scenario_grid(cams) if s.depression_deg == 30.0][:n]
+    t_render = t_measure = t_exact = 0.0
+    count = 0
+    for sc in scenarios:
+        cam = cams[sc.camera_name]
+        t0 = time.perf_counter()
+        img = render_mark(cam, sc.scene, sc.attitude, noise_sigma=2.0, seed=sc.seed)
+        t1 = time.perf_counter()
+        m = measure_mark(img)
+        t2 = time.perf_counter()
+        if m is None:
+            continue
+        solve_exact(cam, m.contour_uv, sc.attitude, sc.scene.altitude_m, sc.scene.diameter_m)
+        t3 = time.perf_counter()
+        t_render += t1 - t0
+        t_measure += t2 - t1
+        t_exact += t3 - t2
+        count += 1
+    print(
+        f"per 640x480 view over {count} views: render {1e3 * t_render / count:.1f} ms, "
+        f"measure {1e3 * t_measure / count:.1f} ms, exact solve {1e3 * t_exact / count:.2f} ms"
+    )
+
+
+if __name__ == "__main__":
+    print_table()
+    print_timing()
