@@ -12,7 +12,8 @@ DME sites.
 - wide: a ring at 180-210 km.
 - half: stations mostly east of the route (3-station subset spans about 110 deg).
 - one_side: all stations north-west of the route, i.e. on the aircraft's left (the paper's
-  "layout 3", every station on one side).
+  "layout 3", every station on one side). Ordered so that the 3-station subset is the
+  narrowest cluster (its HDOP about 4.4).
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ LAYOUTS: dict[str, tuple[GroundStation, ...]] = {
         "H", [(36.78, 128.41), (35.18, 127.48), (35.84, 128.11), (37.52, 127.83), (35.28, 126.26)]
     ),
     "one_side": _stations(
-        "L", [(37.01, 126.30), (37.55, 126.48), (36.87, 125.89), (36.99, 126.61), (37.38, 126.87)]
+        "L", [(37.55, 126.48), (37.38, 126.87), (36.99, 126.61), (37.01, 126.30), (36.87, 125.89)]
     ),
 }
 
