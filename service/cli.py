@@ -16,7 +16,15 @@ EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
 
 # Modules with `register(subparsers: argparse._SubParsersAction) -> None`.
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = (
+    "service.commands.serve",
+    "service.commands.replay",
+    "calibration.cli",
+    "service.commands.simulate",
+    "service.commands.track",
+    "service.commands.dme_sim",
+    "service.commands.mark_range",
+)
 
 
 class _Parser(argparse.ArgumentParser):
