@@ -164,10 +164,13 @@ def guidance_from_track(out: TrackOutput, station: Station) -> Guidance | None:
     cov_cam = _mat3(out.cov_cam_m2)
     rwy = station.runway
 
-    lla = camera_to_geodetic(station, pos_cam)
-    pos_rwy = camera_to_runway(station, pos_cam)
-    vel_rwy = (camera_to_runway(station, pos_cam + vel_cam * _VEL_STEP_S) - pos_rwy) / _VEL_STEP_S
-    vel_ned = _ned_velocity(station, pos_cam, vel_cam)
+    with np.errstate(all="ignore"):  # non-finite input propagates as NaN and flips `valid`
+        lla = camera_to_geodetic(station, pos_cam)
+        pos_rwy = camera_to_runway(station, pos_cam)
+        vel_rwy = (
+            camera_to_runway(station, pos_cam + vel_cam * _VEL_STEP_S) - pos_rwy
+        ) / _VEL_STEP_S
+        vel_ned = _ned_velocity(station, pos_cam, vel_cam)
 
     r = station.camera_pose.r_enu_cam
     cov_ned = _ENU_TO_NED @ (r @ cov_cam @ r.T) @ _ENU_TO_NED.T
