@@ -1,0 +1,67 @@
+"""`runway-tracker simulate SCENARIO --out DIR`: render a video with exact truth."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from service.errors import InputError
+from service.sim.output import simulate_to_dir
+from service.sim.scenario import SCENARIO_NAMES, make_scenario
+
+
+def register(subparsers: Any) -> None:
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        "simulate",
+        help="render a simulated approach/departure video with truth, camera and GPS files",
+        description=(
+            "Render a scenario to DIR: video.mp4, camera.yaml, station.yaml, truth.csv, "
+            f"scenario.json, gps.csv, flight.tlog. Scenarios: {', '.join(SCENARIO_NAMES)}."
+        ),
+    )
+    p.add_argument("scenario", help=f"one of: {', '.join(SCENARIO_NAMES)}")
+    p.add_argument("--out", required=True, type=Path, help="output folder (created)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        help="render only the first N frames (default: the whole scenario)",
+    )
+    p.add_argument("--fps", type=float, default=None, help="frame rate (default 30)")
+    p.add_argument("--wingspan-m", type=float, default=None, help="wingspan (default 8.5 m)")
+    p.add_argument(
+        "--crab-deg",
+        type=float,
+        default=None,
+        help="heading error / crab angle (crab scenario default 10)",
+    )
+    p.add_argument("--start-range-m", type=float, default=None, help="range at the start")
+    p.add_argument("--end-range-m", type=float, default=None, help="range at the end")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    overrides: dict[str, Any] = {}
+    for arg, field in (
+        ("fps", "fps"),
+        ("wingspan_m", "wingspan_m"),
+        ("crab_deg", "crab_deg"),
+        ("start_range_m", "start_range_m"),
+        ("end_range_m", "end_range_m"),
+    ):
+        value = getattr(args, arg)
+        if value is not None:
+            overrides[field] = value
+    if args.frames is not None and args.frames < 1:
+        raise InputError(f"--frames must be >= 1, got {args.frames}")
+    sc = make_scenario(args.scenario, seed=args.seed, **overrides)
+    summary = simulate_to_dir(sc, args.out, args.frames, progress=True)
+    print(
+        f"{sc.name}: {summary.n_frames} frames ({summary.duration_s:.1f} s), range "
+        f"{summary.first_range_m:.0f} -> {summary.last_range_m:.0f} m, "
+        f"{summary.visible_frames} with the aircraft fully in view, "
+        f"render {summary.render_ms_mean:.1f} ms/frame -> {summary.out_dir}"
+    )
+    return 0

@@ -1,0 +1,311 @@
+"""The frame renderer: aircraft over the precomputed scene, then the camera's own effects.
+
+Per frame (all in float32 grey levels):
+1. scene = static background + drifting clouds (periodic texture, sub-pixel shift);
+2. sub-pixel camera jitter (bilinear warp of the scene; the same shift moves the aircraft);
+3. the aircraft (and birds) rasterized only in their bounding region, supersampled S x S
+   with exact sample-centre coverage (service.sim.raster), box-averaged, blurred by the PSF
+   and composited with premultiplied alpha; vertices go through
+   service.geometry.pinhole.project_points so the lens distortion is the tracker's model;
+4. vignetting times a slow illumination drift;
+5. sensor noise: read noise plus shot noise (variance proportional to signal);
+6. quantisation to uint8 BGR. Codec compression happens in the video writer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from calibration.camera_file import CameraIntrinsics
+from calibration.station import Station
+from service.geometry.pinhole import project_points
+from service.sim.aircraft import Mesh, bird, light_sport_aircraft
+from service.sim.background import Background, build_background
+from service.sim.raster import box_downsample, rasterize
+from service.sim.scenario import AircraftState, Scenario, state_at
+from service.sim.site import _rwy_axes_enu, build_camera, build_station, camera_from_runway
+
+FloatArray = npt.NDArray[np.float64]
+U8Array = npt.NDArray[np.uint8]
+F32Array = npt.NDArray[np.float32]
+
+ENU_FROM_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+MAX_SAMPLES = 250_000  # supersampled pixels per object region
+BIRD_SPAN_M = 0.9
+
+
+@dataclass(frozen=True, slots=True)
+class FrameTruth:
+    """Exact truth of one rendered frame (camera frame x right, y down, z forward).
+
+    pos_cam_m: (3,) wing-tip midpoint. tips_uv: (2, 2) distorted pixel coordinates of the
+    left and right wing tips (no jitter). visible: every vertex of the aircraft is in front
+    of the camera and inside the image. yaw_rel_los_deg: angle between the nose and the
+    direction to the camera, horizontal (0 = nose toward the camera).
+    """
+
+    frame: int
+    t_s: float
+    pos_cam_m: FloatArray
+    range_m: float
+    visible: bool
+    span_px: float
+    tips_uv: FloatArray
+    heading_deg: float
+    pitch_deg: float
+    bank_deg: float
+    yaw_rel_los_deg: float
+    pos_rwy_m: FloatArray
+    jitter_uv: tuple[float, float]
+
+
+def r_ned_from_body(heading_deg: float, pitch_deg: float, bank_deg: float) -> FloatArray:
+    """Aerospace z-y-x Euler rotation (yaw, pitch, roll), body (x fwd, y right, z down)."""
+    y, p, r = (math.radians(a) for a in (heading_deg, pitch_deg, bank_deg))
+    rz = np.array([[math.cos(y), -math.sin(y), 0], [math.sin(y), math.cos(y), 0], [0, 0, 1]])
+    ry = np.array([[math.cos(p), 0, math.sin(p)], [0, 1, 0], [-math.sin(p), 0, math.cos(p)]])
+    rx = np.array([[1, 0, 0], [0, math.cos(r), -math.sin(r)], [0, math.sin(r), math.cos(r)]])
+    return np.asarray(rz @ ry @ rx, dtype=np.float64)
+
+
+class Renderer:
+    """Renders frame i of a scenario (random access, deterministic per seed and frame)."""
+
+    def __init__(self, sc: Scenario) -> None:
+        self.sc = sc
+        self.cam: CameraIntrinsics = build_camera(sc)
+        self.station: Station = build_station(sc)
+        self.bg: Background = build_background(sc, self.cam, self.station)
+        self.mesh: Mesh = light_sport_aircraft(sc.wingspan_m, sc.colour_bgr, sc.gear, sc.prop_disc)
+        self._t_cam_rwy = camera_from_runway(self.station)
+        axes = _rwy_axes_enu(self.station.runway.heading_deg)
+        # camera <- ENU at the threshold (exact: via the rigid runway transform)
+        self._r_cam_enu = self._t_cam_rwy.rot @ axes
+        lt = sc.lighting
+        az, el = math.radians(lt.sun_azimuth_deg), math.radians(lt.sun_elevation_deg)
+        sun_enu = np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])
+        self._sun_cam = self._r_cam_enu @ sun_enu
+        self._up_cam = self._r_cam_enu @ np.array([0.0, 0.0, 1.0])
+        self._beta = 3.912 / lt.visibility_m
+        rng = np.random.default_rng([sc.seed, 202])
+        self._jit = (rng.uniform(0.4, 4.0, (2, 3)), rng.uniform(0, 2 * math.pi, (2, 3)))
+        self._drift_phase = float(rng.uniform(0, 2 * math.pi))
+        self._birds = [
+            (
+                float(rng.uniform(0, max(1.0, sc.duration_s - 5))),
+                float(rng.uniform(60, 250)),
+                float(rng.uniform(-0.08, 0.03)),
+                float(rng.choice([-1.0, 1.0])),
+                float(rng.uniform(9, 15)),
+            )
+            for _ in range(sc.birds)
+        ]
+        w, h = self.cam.image_size_wh
+        self._noise = np.empty((h, w, 3), np.float32)
+        self._read_var = np.full((h, w, 3), sc.sensor.read_noise_dn**2, np.float32)
+        self._vig3 = np.ascontiguousarray(np.repeat(self.bg.vignette[..., None], 3, axis=2))
+        rows = np.flatnonzero(np.any(self.bg.cloud_delta_bgr != 0, axis=(1, 2)))
+        self._sky_rows = (int(rows[0]), int(rows[-1]) + 1) if len(rows) else (0, 0)
+
+    @property
+    def n_frames(self) -> int:
+        return self.sc.n_frames
+
+    def jitter_uv(self, t_s: float) -> tuple[float, float]:
+        periods, phases = self._jit
+        amp = self.sc.sensor.jitter_px / math.sqrt(1.5)
+        ju = amp * float(np.sum(np.sin(2 * math.pi * t_s / periods[0] + phases[0])))
+        jv = amp * float(np.sum(np.sin(2 * math.pi * t_s / periods[1] + phases[1])))
+        return ju, jv
+
+    def truth(self, frame: int) -> FrameTruth:
+        t_s = frame / self.sc.fps
+        st = state_at(self.sc, t_s)
+        pos_cam, r_cam_body = self._pose_cam(st)
+        verts = self.mesh.vertices @ r_cam_body.T + pos_cam
+        tips = self.mesh.tips_body_m @ r_cam_body.T + pos_cam
+        w, h = self.cam.image_size_wh
+        visible = bool(np.all(verts[:, 2] > 0.5))
+        if np.all(tips[:, 2] > 0.5):
+            tips_uv = project_points(self.cam, tips)
+        else:
+            tips_uv = np.full((2, 2), np.nan)
+        if visible:
+            uv = project_points(self.cam, verts)
+            visible = bool(np.all((uv >= -0.5) & (uv <= np.array([w - 0.5, h - 0.5]))))
+        nose_enu = (self._r_cam_enu.T @ r_cam_body) @ np.array([1.0, 0.0, 0.0])
+        to_cam_enu = -(self._r_cam_enu.T @ pos_cam)
+        yaw = math.degrees(
+            math.atan2(
+                nose_enu[0] * to_cam_enu[1] - nose_enu[1] * to_cam_enu[0],
+                nose_enu[0] * to_cam_enu[0] + nose_enu[1] * to_cam_enu[1],
+            )
+        )
+        return FrameTruth(
+            frame=frame,
+            t_s=t_s,
+            pos_cam_m=pos_cam,
+            range_m=float(np.linalg.norm(pos_cam)),
+            visible=visible,
+            span_px=float(np.linalg.norm(tips_uv[1] - tips_uv[0])),
+            tips_uv=tips_uv,
+            heading_deg=st.heading_deg,
+            pitch_deg=st.pitch_deg,
+            bank_deg=st.bank_deg,
+            yaw_rel_los_deg=yaw,
+            pos_rwy_m=st.pos_rwy_m,
+            jitter_uv=self.jitter_uv(t_s),
+        )
+
+    def _pose_cam(self, st: AircraftState) -> tuple[FloatArray, FloatArray]:
+        pos_cam = self._t_cam_rwy.apply(st.pos_rwy_m[None, :])[0]
+        r_enu_body = ENU_FROM_NED @ r_ned_from_body(st.heading_deg, st.pitch_deg, st.bank_deg)
+        return pos_cam, self._r_cam_enu @ r_enu_body
+
+    def render(self, frame: int) -> tuple[U8Array, FrameTruth]:
+        """(H, W, 3) uint8 BGR image of frame `frame` and its truth."""
+        sc = self.sc
+        t_s = frame / sc.fps
+        truth = self.truth(frame)
+        scene = self._scene(t_s)
+        ju, jv = truth.jitter_uv
+        w, h = self.cam.image_size_wh
+        m = np.array([[1.0, 0.0, ju], [0.0, 1.0, jv]], dtype=np.float32)
+        scene = np.asarray(
+            cv2.warpAffine(scene, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT),
+            dtype=np.float32,
+        )
+        st = state_at(sc, t_s)
+        pos_cam, r_cam_body = self._pose_cam(st)
+        self._draw_mesh(scene, self.mesh, r_cam_body, pos_cam, (ju, jv))
+        for k, bird_path in enumerate(self._birds):
+            self._draw_bird(scene, t_s, k, bird_path, (ju, jv))
+        drift = 1.0 + sc.lighting.drift_amplitude * math.sin(
+            2 * math.pi * t_s / sc.lighting.drift_period_s + self._drift_phase
+        )
+        scene = np.asarray(cv2.multiply(scene, self._vig3, scale=drift), dtype=np.float32)
+        self._add_noise(scene, frame)
+        # scene >= 0 everywhere (darkest surfaces ~ 20 DN), so |x| rounding == rounding
+        return np.asarray(cv2.convertScaleAbs(scene), dtype=np.uint8), truth
+
+    def _scene(self, t_s: float) -> F32Array:
+        """Static background plus the drifting cloud layer (rows that contain sky only)."""
+        w = self.cam.image_size_wh[0]
+        tex = self.bg.cloud_alpha
+        wt = tex.shape[1]
+        off = (self.sc.lighting.cloud_drift_px_s * t_s) % wt
+        k = int(off)
+        f = float(off - k)
+        r0, r1 = self._sky_rows
+        scene = self.bg.static_bgr.copy()
+        if r1 > r0:
+            a0 = _wrap_cols(tex[r0:r1], k, w)
+            a1 = _wrap_cols(tex[r0:r1], (k + 1) % wt, w)
+            a = np.asarray(cv2.addWeighted(a0, 1.0 - f, a1, f, 0.0), dtype=np.float32)
+            scene[r0:r1] += a[..., None] * self.bg.cloud_delta_bgr[r0:r1]
+        return scene
+
+    def _add_noise(self, scene: F32Array, frame: int) -> None:
+        """Read + shot noise: sigma^2 = read^2 + gain * signal (grey levels)."""
+        sn = self.sc.sensor
+        cv2.setRNGSeed(int((self.sc.seed * 1_000_003 + frame) % (2**31 - 1)))
+        cv2.randn(self._noise, np.zeros(3), np.ones(3))
+        var = cv2.scaleAdd(scene, sn.shot_gain_dn, self._read_var)
+        sigma = np.asarray(cv2.sqrt(var), dtype=np.float32)
+        scene += np.asarray(cv2.multiply(sigma, self._noise), dtype=np.float32)
+
+    def _shade(self, verts_cam: FloatArray, mesh: Mesh, dist_m: float) -> FloatArray:
+        """(F, 3) apparent BGR radiance per face: Lambert sun + sky + ground bounce, haze."""
+        tri = verts_cam[mesh.faces]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+        cen = tri.mean(axis=1)
+        n = np.where((np.sum(n * cen, axis=1) > 0)[:, None], -n, n)  # face the camera
+        lt = self.sc.lighting
+        up = n @ self._up_cam
+        irr = (
+            lt.sun_irradiance * np.clip(n @ self._sun_cam, 0, None)
+            + lt.sky_irradiance * (0.55 + 0.45 * up)
+            + 0.3 * lt.sky_irradiance * np.clip(-up, 0, None) * 0.3
+        )
+        rad = mesh.albedo_bgr / 255.0 * irr[:, None]
+        tr = math.exp(-self._beta * dist_m)
+        return np.asarray(rad * tr + self.bg.haze_bgr * (1 - tr), dtype=np.float64)
+
+    def _draw_mesh(
+        self,
+        scene: F32Array,
+        mesh: Mesh,
+        r_cam_body: FloatArray,
+        pos_cam: FloatArray,
+        jitter: tuple[float, float],
+    ) -> None:
+        verts = mesh.vertices @ r_cam_body.T + pos_cam
+        if np.any(verts[:, 2] < 0.5):
+            return
+        uv = project_points(self.cam, verts) + np.asarray(jitter)
+        w, h = self.cam.image_size_wh
+        psf = self.sc.sensor.psf_sigma_px
+        margin = math.ceil(3 * psf) + 2
+        x0 = max(math.floor(uv[:, 0].min()) - margin, 0)
+        y0 = max(math.floor(uv[:, 1].min()) - margin, 0)
+        x1 = min(math.ceil(uv[:, 0].max()) + margin, w - 1)
+        y1 = min(math.ceil(uv[:, 1].max()) + margin, h - 1)
+        if x1 <= x0 or y1 <= y0:
+            return
+        rw, rh = x1 - x0 + 1, y1 - y0 + 1
+        s = int(max(2, min(16, math.sqrt(MAX_SAMPLES / (rw * rh)))))
+        # sample (i, j) of the S-times grid sits at pixel coordinate x0 - 0.5 + (j + 0.5) / S
+        xy = (uv - np.array([x0, y0]) + 0.5) * s - 0.5
+        colours = self._shade(verts, mesh, float(np.linalg.norm(pos_cam)))
+        col, cov = rasterize(
+            xy[mesh.faces], 1.0 / verts[:, 2][mesh.faces], colours, mesh.alpha, (rh * s, rw * s)
+        )
+        col = box_downsample(col, s)
+        cov = box_downsample(cov, s)
+        col = np.asarray(cv2.GaussianBlur(col, (0, 0), psf), dtype=np.float32)
+        cov = np.asarray(cv2.GaussianBlur(cov, (0, 0), psf), dtype=np.float32)
+        roi = scene[y0 : y1 + 1, x0 : x1 + 1]
+        roi *= (1 - cov)[..., None]
+        roi += col
+
+    def _draw_bird(
+        self,
+        scene: F32Array,
+        t_s: float,
+        k: int,
+        path: tuple[float, float, float, float, float],
+        jitter: tuple[float, float],
+    ) -> None:
+        """Bird k: enters at time t0, depth m, elevation slope el, from side, speed m/s."""
+        t0, depth, el, side, speed = path
+        dt = t_s - t0
+        if dt < 0 or dt > 40:
+            return
+        half_w = depth * math.tan(math.radians(self.sc.hfov_deg / 2)) * 1.1
+        x = side * (-half_w + speed * dt)
+        if abs(x) > half_w:
+            return
+        pos = np.array([x, el * depth, depth])
+        flap = 0.5 * math.sin(2 * math.pi * 3.5 * dt + k)
+        # body x along the flight direction, body z (down) along camera y (down)
+        r = np.column_stack([[side, 0.0, 0.0], [0.0, 0.0, -side], [0.0, 1.0, 0.0]])
+        mesh = bird(BIRD_SPAN_M, flap, (45.0, 45.0, 50.0))
+        self._draw_mesh(scene, mesh, r, pos, jitter)
+
+
+def _wrap_cols(tex: F32Array, k: int, w: int) -> F32Array:
+    """Columns k .. k+w-1 of a periodic texture (wrapping)."""
+    wt = tex.shape[1]
+    if k + w <= wt:
+        return tex[:, k : k + w]
+    return np.concatenate([tex[:, k:], tex[:, : k + w - wt]], axis=1)
+
+
+def make_renderer(sc: Scenario) -> Renderer:
+    return Renderer(sc)

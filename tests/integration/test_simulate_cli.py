@@ -1,0 +1,190 @@
+"""`runway-tracker simulate`: real files written, the video decoded by OpenCV, bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from calibration.camera_file import load_camera
+from calibration.station import geodetic_to_camera, load_station
+from service.cli import main
+from service.geometry.pinhole import project_points
+
+N_FRAMES = 8
+
+
+@pytest.fixture(scope="module")
+def sim_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("sim") / "run"
+    code = main(
+        [
+            "simulate",
+            "approach",
+            "--out",
+            str(out),
+            "--seed",
+            "7",
+            "--frames",
+            str(N_FRAMES),
+            "--start-range-m",
+            "1000",
+        ]
+    )
+    assert code == 0
+    return out
+
+
+def _truth(path: Path) -> list[dict[str, str]]:
+    with path.open(encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_writes_every_output(sim_dir: Path) -> None:
+    for name in (
+        "video.mp4",
+        "camera.yaml",
+        "station.yaml",
+        "truth.csv",
+        "scenario.json",
+        "gps.csv",
+        "flight.tlog",
+    ):
+        assert (sim_dir / name).stat().st_size > 0, name
+    meta = json.loads((sim_dir / "scenario.json").read_text(encoding="utf-8"))
+    assert meta["scenario"]["name"] == "approach"
+    assert meta["scenario"]["seed"] == 7
+    assert meta["frames"] == N_FRAMES
+
+
+def test_video_decodes_with_the_camera_size(sim_dir: Path) -> None:
+    cam = load_camera(sim_dir / "camera.yaml")
+    cap = cv2.VideoCapture(str(sim_dir / "video.mp4"))
+    n = 0
+    try:
+        while True:
+            ok, img = cap.read()
+            if not ok:
+                break
+            assert img.shape == (cam.image_size_wh[1], cam.image_size_wh[0], 3)
+            n += 1
+    finally:
+        cap.release()
+    assert n == N_FRAMES
+    assert cam.hfov_deg == pytest.approx(20.0)
+
+
+def test_truth_is_consistent_with_camera_model(sim_dir: Path) -> None:
+    cam = load_camera(sim_dir / "camera.yaml")
+    rows = _truth(sim_dir / "truth.csv")
+    assert len(rows) == N_FRAMES
+    for r in rows:
+        pos = np.array([float(r["x_m"]), float(r["y_m"]), float(r["z_m"])])
+        assert float(r["range_m"]) == pytest.approx(np.linalg.norm(pos), rel=1e-6)
+        assert r["visible"] == "1"
+        # the tips' midpoint projects close to the projected midpoint; span ~ f b / z
+        uv_mid = project_points(cam, pos[None, :])[0]
+        tips = np.array(
+            [
+                [float(r["tip_left_u"]), float(r["tip_left_v"])],
+                [float(r["tip_right_u"]), float(r["tip_right_v"])],
+            ]
+        )
+        assert np.linalg.norm(tips.mean(axis=0) - uv_mid) < 0.5
+        assert float(r["span_px"]) == pytest.approx(cam.fx * 8.5 / pos[2], rel=0.08)
+    times = [float(r["time_s"]) for r in rows]
+    assert np.allclose(np.diff(times), 1 / 30.0, atol=1e-5)
+
+
+def test_aircraft_is_drawn_where_truth_says(sim_dir: Path) -> None:
+    rows = _truth(sim_dir / "truth.csv")
+    cap = cv2.VideoCapture(str(sim_dir / "video.mp4"))
+    ok, img = cap.read()
+    cap.release()
+    assert ok
+    grey = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY).astype(np.float64)
+    u = round(float(rows[0]["tip_left_u"]) + float(rows[0]["tip_right_u"])) // 2
+    v = round(float(rows[0]["tip_left_v"]) + float(rows[0]["tip_right_v"])) // 2
+    patch = grey[v - 4 : v + 5, u - 4 : u + 5]
+    far = grey[v - 40 : v - 31, u - 4 : u + 5]
+    assert abs(patch.mean() - far.mean()) > 8.0  # the aircraft differs from the sky
+
+
+def test_gps_log_and_tlog_agree_with_truth(sim_dir: Path) -> None:
+    station = load_station(sim_dir / "station.yaml")
+    meta = json.loads((sim_dir / "scenario.json").read_text(encoding="utf-8"))
+    offset = meta["scenario"]["gps_clock_offset_s"]
+    truth = _truth(sim_dir / "truth.csv")
+    t_truth = np.array([float(r["time_s"]) for r in truth])
+    pos_truth = np.array([[float(r[k]) for k in ("x_m", "y_m", "z_m")] for r in truth])
+    gps = _truth(sim_dir / "gps.csv")
+    lla = np.array([[float(r["lat_deg"]), float(r["lon_deg"]), float(r["height_m"])] for r in gps])
+    t_gps = np.array([float(r["time_s"]) for r in gps]) - offset
+    pos_gps = geodetic_to_camera(station, lla)
+    inside = (t_gps >= t_truth[0]) & (t_gps <= t_truth[-1])
+    assert inside.sum() >= 1
+    for t, p in zip(t_gps[inside], pos_gps[inside], strict=True):
+        ref = np.array([np.interp(t, t_truth, pos_truth[:, k]) for k in range(3)])
+        assert np.linalg.norm(p - ref) < 10.0  # GPS error, metres
+    mlog = mavutil.mavlink_connection(str(sim_dir / "flight.tlog"))
+    msgs = []
+    while (m := mlog.recv_match(type="GLOBAL_POSITION_INT")) is not None:
+        msgs.append(m)
+    assert len(msgs) == len(gps)
+    assert msgs[0].lat == round(lla[0, 0] * 1e7)
+    assert msgs[0].time_boot_ms == round(float(gps[0]["time_s"]) * 1000)
+
+
+def test_same_seed_same_frames(tmp_path: Path, sim_dir: Path) -> None:
+    out = tmp_path / "again"
+    assert (
+        main(
+            [
+                "simulate",
+                "approach",
+                "--out",
+                str(out),
+                "--seed",
+                "7",
+                "--frames",
+                "2",
+                "--start-range-m",
+                "1000",
+            ]
+        )
+        == 0
+    )
+    a = _truth(sim_dir / "truth.csv")[:2]
+    b = _truth(out / "truth.csv")
+    assert a == b
+
+
+def test_unknown_scenario_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", "barrel-roll", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "unknown scenario 'barrel-roll'" in err and "approach" in err
+
+
+def test_out_dir_under_a_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "file"
+    f.write_text("x", encoding="utf-8")
+    assert main(["simulate", "approach", "--out", str(f / "run"), "--frames", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "output folder" in err and "not writable" in err
+
+
+def test_out_dir_that_is_a_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "file"
+    f.write_text("x", encoding="utf-8")
+    assert main(["simulate", "approach", "--out", str(f), "--frames", "1"]) == 2
+    assert "not writable" in capsys.readouterr().err
+
+
+def test_bad_frames_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", "approach", "--out", str(tmp_path / "r"), "--frames", "0"]) == 2
+    assert "--frames must be >= 1" in capsys.readouterr().err
