@@ -88,6 +88,10 @@ class ServerSettings(_Section):
             "call the API and open the websocket from another origin; '*' is refused",
         ),
     ] = []
+    protect_streams: Annotated[
+        bool,
+        Field(description="also require the token for /ws/track and /api/video (?token=...)"),
+    ] = False
     max_body_bytes: Annotated[
         int, Field(ge=1024, le=1 << 20, description="largest JSON request body, bytes (413)")
     ] = 64 * 1024
@@ -314,9 +318,12 @@ def describe_validation_error(exc: ValidationError, where: str) -> str:
 
 
 def load_settings(
-    path: str | Path | None = None, environ: Mapping[str, str] | None = None
+    path: str | Path | None = None,
+    environ: Mapping[str, str] | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> Settings:
-    """Read the YAML file (optional), apply environment overrides, validate.
+    """Read the YAML file (optional), apply environment overrides, then `overrides` (the
+    command line's options, nested like the file), validate.
 
     Raises ConfigError naming the file or variable, the field and its allowed range.
     """
@@ -341,8 +348,10 @@ def load_settings(
     env = _env_overrides({} if environ is None else environ)
     if env:
         where += " + environment"
+    if overrides:
+        where += " + command line"
     try:
-        return Settings.model_validate(_merge(doc, env))
+        return Settings.model_validate(_merge(_merge(doc, env), overrides or {}))
     except ValidationError as exc:
         raise ConfigError(describe_validation_error(exc, where)) from exc
 

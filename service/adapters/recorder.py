@@ -148,7 +148,8 @@ def _connect(path: Path, *, readonly: bool) -> sqlite3.Connection:
         con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5.0)
     else:
         path.parent.mkdir(parents=True, exist_ok=True)
-        con = sqlite3.connect(path, timeout=5.0, isolation_level=None)
+        # Opened by the lifespan, written by the worker thread: one user at a time.
+        con = sqlite3.connect(path, timeout=5.0, isolation_level=None, check_same_thread=False)
         con.execute("PRAGMA journal_mode=WAL")
         con.execute("PRAGMA synchronous=FULL")
     con.execute("PRAGMA foreign_keys=ON")
@@ -165,7 +166,7 @@ def _create_schema(con: sqlite3.Connection) -> None:
             id INTEGER PRIMARY KEY AUTOINCREMENT,
             name TEXT NOT NULL, reason TEXT NOT NULL,
             started_utc TEXT NOT NULL, stopped_utc TEXT,
-            station_json TEXT NOT NULL, frames_dir TEXT);
+            setup_json TEXT NOT NULL, frames_dir TEXT);
         CREATE TABLE IF NOT EXISTS track (
             session_id INTEGER NOT NULL REFERENCES sessions(id), {cols},
             PRIMARY KEY (session_id, seq));
@@ -278,13 +279,13 @@ class Recorder:
             raise RuntimeError("Recorder used outside its context manager")
         return self._con
 
-    def start_session(self, name: str, reason: str, station_json: str) -> int:
+    def start_session(self, name: str, reason: str, setup_json: str) -> int:
         """Open a new session (closing any open one); returns its id."""
         self.stop_session()
         con = self._db()
         cur = con.execute(
-            "INSERT INTO sessions (name, reason, started_utc, station_json) VALUES (?, ?, ?, ?)",
-            (name, reason, _utc_iso(self._clock_unix()), station_json),
+            "INSERT INTO sessions (name, reason, started_utc, setup_json) VALUES (?, ?, ?, ?)",
+            (name, reason, _utc_iso(self._clock_unix()), setup_json),
         )
         sid = int(cur.lastrowid or 0)
         if self.record_frames:
@@ -370,6 +371,22 @@ class RecordingReader:
             if s.id == session_id:
                 return s
         return None
+
+    def setup(self, session_id: int) -> dict[str, Any]:
+        """The session's setup (station, camera intrinsics, wingspan) as recorded."""
+        con = self._open()
+        try:
+            row = con.execute(
+                "SELECT setup_json FROM sessions WHERE id = ?", (session_id,)
+            ).fetchone()
+        finally:
+            con.close()
+        if row is None:
+            raise InputError(f"no session {session_id} in {self.path}")
+        doc = json.loads(row[0])
+        if not isinstance(doc, dict):
+            raise InputError(f"session {session_id} in {self.path} has no usable setup")
+        return doc
 
     def rows(self, session_id: int) -> list[TrackRow]:
         con = self._open()

@@ -1,0 +1,143 @@
+"""From a Settings tree to running parts: camera source, chain, uplink, recorder, Runtime.
+
+`open_station(settings)` is a context manager: everything it opens (recorder database,
+MAVLink links) is closed on exit; the camera is opened and closed by the worker thread.
+With `camera.source: sim` the simulator's live camera supplies the intrinsics and the station
+(the embedded sample site), so `runway-tracker serve` needs no file at all.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+
+from calibration.camera_file import CameraIntrinsics, load_camera
+from calibration.station import Station, load_station
+from service.adapters.live import LiveSource
+from service.adapters.mavlink_link import Uplink
+from service.adapters.recorder import Recorder, RecordingReader, SessionPolicy
+from service.adapters.source import FrameSource
+from service.adapters.sources import open_source
+from service.errors import ConfigError
+from service.pipeline import ChainConfig
+from service.runtime import Runtime
+from service.settings import Settings, default_station, source_kind
+from service.sim.live import SimulatedCamera
+from service.sim.scenario import make_scenario
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class StationParts:
+    runtime: Runtime
+    station: Station
+    camera: CameraIntrinsics
+    source_kind: str
+    reader: RecordingReader | None
+
+
+@dataclass(frozen=True, slots=True)
+class CameraSetup:
+    opener: Callable[[], FrameSource]
+    camera: CameraIntrinsics
+    station: Station
+    wingspan_m: float
+    pace_fps: float
+    loop: bool
+    kind: str
+
+
+def camera_setup(settings: Settings) -> CameraSetup:
+    """The camera source, its intrinsics, the station and the wingspan the chain uses."""
+    cs = settings.camera
+    kind = source_kind(cs.source)
+    wingspan = settings.chain.wingspan_m
+    if kind == "sim":
+        sim = SimulatedCamera(make_scenario(cs.sim_scenario, seed=cs.sim_seed))
+        station = (
+            sim.station if settings.station_file is None else load_station(settings.station_file)
+        )
+        if "wingspan_m" not in settings.chain.model_fields_set:
+            wingspan = float(sim.scenario.wingspan_m)
+        return CameraSetup(lambda: sim, sim.intrinsics, station, wingspan, 0.0, True, kind)
+    if cs.camera_file is None:
+        raise ConfigError(
+            f"field 'camera.camera_file': required for camera.source {cs.source!r} "
+            "(only 'sim' brings its own calibration)"
+        )
+    cam = load_camera(cs.camera_file)
+    if settings.station_file is None:
+        log.warning("no station_file: using the sample station; geodetic output is not surveyed")
+        station = default_station()
+    else:
+        station = load_station(settings.station_file)
+    fps = cs.fps if cs.fps > 0 else None
+    pace = 0.0
+    if kind in ("file", "folder") and cs.realtime:
+        with open_source(cs.source, fps) as probe:
+            pace = probe.nominal_fps or cs.fps or 30.0
+            if probe.size_wh != cam.image_size_wh:
+                raise ConfigError(
+                    f"field 'camera.camera_file': calibrated for {cam.image_size_wh}, but "
+                    f"{cs.source} delivers {probe.size_wh} frames"
+                )
+    loop = cs.loop and kind in ("file", "folder")
+
+    def opener() -> FrameSource:
+        return open_source(cs.source, fps)
+
+    return CameraSetup(opener, cam, station, wingspan, pace, loop, kind)
+
+
+def live_source(settings: Settings, setup: CameraSetup) -> LiveSource:
+    cs = settings.camera
+    return LiveSource(
+        setup.opener,
+        name=cs.source if setup.kind != "url" else "camera (url)",
+        read_deadline_s=cs.read_deadline_s,
+        retry_initial_s=cs.retry_initial_s,
+        retry_max_s=cs.retry_max_s,
+        hang_s=cs.hang_s,
+        stale_after_s=cs.stale_after_s,
+        pace_fps=setup.pace_fps,
+        loop=setup.loop,
+    )
+
+
+@contextmanager
+def open_station(settings: Settings, setup: CameraSetup | None = None) -> Iterator[StationParts]:
+    """Open the parts; `setup` (from camera_setup) avoids building the camera twice."""
+    if setup is None:
+        setup = camera_setup(settings)
+    chain = ChainConfig(wingspan_m=setup.wingspan_m)
+    with ExitStack() as stack:
+        rs = settings.recorder
+        recorder = None
+        reader = None
+        if rs.enabled:
+            recorder = stack.enter_context(
+                Recorder(rs.path, record_frames=rs.record_frames, segment_s=rs.segment_s)
+            )
+            reader = RecordingReader(rs.path)
+        uplink = None
+        if settings.mavlink.urls:
+            uplink = stack.enter_context(Uplink(settings.mavlink, setup.station))
+        runtime = Runtime(
+            camera=setup.camera,
+            station=setup.station,
+            chain=chain,
+            source=live_source(settings, setup),
+            alert_limit_m=settings.chain.alert_limit_m,
+            uplink=uplink,
+            recorder=recorder,
+            session_policy=SessionPolicy(rs.end_after_s) if rs.auto_session else None,
+            history_s=settings.server.history_s,
+            stop_at_end=False,
+        )
+        try:
+            yield StationParts(runtime, setup.station, setup.camera, setup.kind, reader)
+        finally:
+            runtime.stop()

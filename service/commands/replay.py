@@ -1,0 +1,109 @@
+"""`runway-tracker replay SESSION`: feed a recorded session's frames back through the chain.
+
+The session must have been recorded with `recorder.record_frames: true`. Its frames carry
+their original capture times, and the session holds the station, camera intrinsics and
+wingspan it was recorded with, so the replay needs nothing else. The new track is recorded as
+a new session (reason "replay of N") and, with --out, written as CSV.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from calibration.camera_file import CameraIntrinsics
+from calibration.station import Station
+from service.adapters.recorder import Recorder, RecordingReader, export_csv, row_from
+from service.errors import InputError
+from service.guidance.compute import guidance_from_track
+from service.pipeline import ChainConfig, initial_state, step
+from service.runtime import setup_json
+from service.settings import RecorderSettings
+
+
+def register(subparsers: Any) -> None:
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        "replay",
+        help="run a recorded session's frames through the chain again",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("session", type=int, help="session id (see GET /api/sessions)")
+    p.add_argument(
+        "--recordings",
+        type=Path,
+        default=RecorderSettings().path,
+        help="SQLite file of recorded sessions (default %(default)s)",
+    )
+    p.add_argument("--out", type=Path, help="also write the replayed track as CSV")
+    p.add_argument("--wingspan", type=float, help="override the recorded wingspan, metres")
+    p.add_argument("--no-record", action="store_true", help="do not store the replay")
+    p.set_defaults(func=run)
+
+
+def _setup(doc: dict[str, Any], session: int) -> tuple[Station, CameraIntrinsics, float]:
+    try:
+        station = Station.model_validate(doc["station"])
+        cam = doc["camera"]
+        intr = CameraIntrinsics(
+            np.asarray(cam["camera_matrix"], dtype=np.float64),
+            np.asarray(cam["dist_coeffs"], dtype=np.float64),
+            (int(cam["image_size_wh"][0]), int(cam["image_size_wh"][1])),
+        )
+        return station, intr, float(doc["wingspan_m"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"session {session}: recorded setup is incomplete ({exc})") from exc
+
+
+def run(args: argparse.Namespace) -> int:
+    reader = RecordingReader(args.recordings)
+    info = reader.session(args.session)
+    if info is None:
+        raise InputError(f"no session {args.session} in {args.recordings}")
+    if info.frames == 0:
+        raise InputError(
+            f"session {args.session} has no recorded frames: record with "
+            "recorder.record_frames: true"
+        )
+    station, cam, wingspan = _setup(reader.setup(args.session), args.session)
+    if args.wingspan is not None:
+        if not args.wingspan > 0:
+            raise InputError(f"--wingspan must be a positive number of metres, got {args.wingspan}")
+        wingspan = args.wingspan
+    state = initial_state(cam, ChainConfig(wingspan_m=wingspan))
+    rows = []
+    t0 = time.perf_counter()
+    with Recorder(args.recordings) as rec:
+        if not args.no_record:
+            rec.start_session(
+                f"replay of {args.session}",
+                f"replay of {args.session}",
+                setup_json(station, cam, wingspan),
+            )
+        for frame in reader.frames(args.session):
+            if frame.size_wh != cam.image_size_wh:
+                raise InputError(
+                    f"session {args.session}: frame {frame.seq} is {frame.size_wh}, the "
+                    f"recorded camera is {cam.image_size_wh}"
+                )
+            state, out = step(state, frame)
+            g = guidance_from_track(out, station)
+            row = row_from(out, g, time.time())
+            rows.append(row)
+            rec.record(row)
+        new_id = rec.session_id
+    dt = time.perf_counter() - t0
+    if args.out is not None:
+        args.out.write_text(export_csv(rows), encoding="utf-8")
+    valid = sum(r.valid for r in rows)
+    print(
+        f"replayed session {args.session}: {len(rows)} frames, {valid} valid "
+        f"({100.0 * valid / max(1, len(rows)):.1f} %), {len(rows) / max(dt, 1e-9):.1f} fps"
+        + ("" if new_id is None else f"; recorded as session {new_id}")
+        + ("" if args.out is None else f"; CSV {args.out}")
+    )
+    return 0
