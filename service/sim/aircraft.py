@@ -25,14 +25,16 @@ PROP_ALPHA = 0.3
 
 @dataclass(frozen=True, slots=True)
 class Mesh:
-    """vertices: (V, 3) body frame, m. faces: (F, 3) vertex indices. albedo_bgr: (F, 3)
-    colour 0..255 (reflectance x 255). alpha: (F,) opacity. tips_body_m: (2, 3), left then
-    right wing tip."""
+    """vertices: (V, 3) body frame, m. faces: (F, 3) vertex indices, wound so the normal
+    (v1 - v0) x (v2 - v0) points out of closed parts. albedo_bgr: (F, 3) colour 0..255
+    (reflectance x 255). alpha: (F,) opacity. two_sided: (F,) True for open surfaces (never
+    back-face culled). tips_body_m: (2, 3), left then right wing tip."""
 
     vertices: FloatArray
     faces: IntArray
     albedo_bgr: FloatArray
     alpha: FloatArray
+    two_sided: npt.NDArray[np.bool_]
     tips_body_m: FloatArray
 
 
@@ -42,6 +44,7 @@ class _Builder:
         self.f: list[IntArray] = []
         self.c: list[FloatArray] = []
         self.a: list[FloatArray] = []
+        self.t: list[npt.NDArray[np.bool_]] = []
         self.n = 0
 
     def add(
@@ -49,17 +52,37 @@ class _Builder:
         verts: FloatArray,
         faces: IntArray,
         colour: tuple[float, float, float],
+        *,
         alpha: float = 1.0,
+        closed: bool = True,
+        centre: FloatArray | None = None,
     ) -> None:
-        self.v.append(np.asarray(verts, dtype=np.float64))
-        self.f.append(np.asarray(faces, dtype=np.int64) + self.n)
+        """Add a part; faces of a closed part are re-wound to point away from `centre`
+        (default: the part's vertex mean), which is outward for the convex-ish parts here."""
+        verts = np.asarray(verts, dtype=np.float64)
+        faces = np.asarray(faces, dtype=np.int64)
+        if closed and len(faces):
+            c = verts.mean(axis=0) if centre is None else centre
+            tri = verts[faces]
+            n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            inward = np.sum(n * (tri.mean(axis=1) - c), axis=1) < 0
+            faces = faces.copy()
+            faces[inward] = faces[inward][:, [0, 2, 1]]
+        self.t.append(np.full(len(faces), not closed))
+        self.v.append(verts)
+        self.f.append(faces + self.n)
         self.c.append(np.tile(np.asarray(colour, dtype=np.float64), (len(faces), 1)))
         self.a.append(np.full(len(faces), alpha))
         self.n += len(verts)
 
     def build(self, tips: FloatArray) -> Mesh:
         return Mesh(
-            np.vstack(self.v), np.vstack(self.f), np.vstack(self.c), np.concatenate(self.a), tips
+            np.vstack(self.v),
+            np.vstack(self.f),
+            np.vstack(self.c),
+            np.concatenate(self.a),
+            np.concatenate(self.t),
+            tips,
         )
 
 
@@ -263,7 +286,7 @@ def light_sport_aircraft(
             ]
         )
         faces = np.array([[0, 1 + j, 1 + (j + 1) % n] for j in range(n)])
-        bld.add(disc, faces, PROP_BGR, PROP_ALPHA)
+        bld.add(disc, faces, PROP_BGR, alpha=PROP_ALPHA, closed=False)
     tips = np.array([[0.0, -half, 0.0], [0.0, half, 0.0]])
     return bld.build(tips)
 
@@ -277,5 +300,5 @@ def bird(span_m: float, flap_rad: float, colour_bgr: tuple[float, float, float])
     for side in (-1.0, 1.0):
         tip = np.array([-0.05 * L, side * half * math.cos(flap_rad), -half * math.sin(flap_rad)])
         wing = np.array([[0.15 * L, 0.0, 0.0], [-0.2 * L, 0.0, 0.0], tip])
-        bld.add(wing, np.array([[0, 1, 2]]), colour_bgr)
+        bld.add(wing, np.array([[0, 1, 2]]), colour_bgr, closed=False)
     return bld.build(np.array([[0.0, -half, 0.0], [0.0, half, 0.0]]))

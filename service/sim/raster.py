@@ -34,31 +34,39 @@ def rasterize(
     col = np.zeros((h, w, 3), np.float32)
     cov = np.zeros((h, w), np.float32)
     zbuf = np.zeros((h, w), np.float32)
+    if len(tris_xy) == 0:
+        return col, cov
+    # per-triangle set-up, vectorised: sample bounding boxes and edge-function coefficients
+    lo = np.ceil(tris_xy.min(axis=1)).astype(np.int64)  # (T, 2)
+    hi = np.floor(tris_xy.max(axis=1)).astype(np.int64)
+    lo = np.maximum(lo, 0)
+    hi = np.minimum(hi, [w - 1, h - 1])
+    a_, b_, c_ = tris_xy[:, 0], tris_xy[:, 1], tris_xy[:, 2]
+    area = (b_[:, 0] - a_[:, 0]) * (c_[:, 1] - a_[:, 1]) - (b_[:, 1] - a_[:, 1]) * (
+        c_[:, 0] - a_[:, 0]
+    )
+    keep = np.all(hi >= lo, axis=1) & (np.abs(area) > 1e-12)
+    # w_i(x, y) = A_i x + B_i y + C_i: barycentric weight of vertex i
+    coef = np.empty((len(tris_xy), 2, 3))
+    for i, (p, q) in enumerate(((b_, c_), (c_, a_))):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            coef[:, i, 0] = -(q[:, 1] - p[:, 1]) / area
+            coef[:, i, 1] = (q[:, 0] - p[:, 0]) / area
+            coef[:, i, 2] = (p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]) / area
     opaque = alphas >= 1.0
-    order = np.concatenate([np.flatnonzero(opaque), np.flatnonzero(~opaque)])
+    order = np.concatenate([np.flatnonzero(opaque & keep), np.flatnonzero(~opaque & keep)])
     for t in order:
-        tri = tris_xy[t]
-        x0 = max(int(np.ceil(tri[:, 0].min())), 0)
-        x1 = min(int(np.floor(tri[:, 0].max())), w - 1)
-        y0 = max(int(np.ceil(tri[:, 1].min())), 0)
-        y1 = min(int(np.floor(tri[:, 1].max())), h - 1)
-        if x1 < x0 or y1 < y0:
-            continue
-        (ax, ay), (bx, by), (cx, cy) = tri
-        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-        if abs(area) < 1e-12:
-            continue
-        xs = np.arange(x0, x1 + 1, dtype=np.float64)[None, :]
-        ys = np.arange(y0, y1 + 1, dtype=np.float64)[:, None]
-        # barycentric weights (edge functions divided by twice the signed area)
-        w0 = ((bx - xs) * (cy - ys) - (by - ys) * (cx - xs)) / area
-        w1 = ((cx - xs) * (ay - ys) - (cy - ys) * (ax - xs)) / area
+        x0, y0 = int(lo[t, 0]), int(lo[t, 1])
+        x1, y1 = int(hi[t, 0]), int(hi[t, 1])
+        xs = np.arange(x0, x1 + 1, dtype=np.float32)[None, :]
+        ys = np.arange(y0, y1 + 1, dtype=np.float32)[:, None]
+        k0, k1 = coef[t, 0].astype(np.float32), coef[t, 1].astype(np.float32)
+        w0 = k0[0] * xs + (k0[1] * ys + k0[2])
+        w1 = k1[0] * xs + (k1[1] * ys + k1[2])
         w2 = 1.0 - w0 - w1
         inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0)
-        if not inside.any():
-            continue
-        iz = tris_invz[t]
-        invz = (w0 * iz[0] + w1 * iz[1] + w2 * iz[2]).astype(np.float32)
+        iz = tris_invz[t].astype(np.float32)
+        invz = iz[2] + w0 * (iz[0] - iz[2]) + w1 * (iz[1] - iz[2])
         zsub = zbuf[y0 : y1 + 1, x0 : x1 + 1]
         front = inside & (invz > zsub)
         if not front.any():
