@@ -194,35 +194,22 @@ def _plot_fig9(cells: list[Fig9Cell], out: Path) -> Path:
     return path
 
 
-def run(args: argparse.Namespace) -> int:
-    cfg = _config(args)
-    if args.runs < 1:
-        raise InputError(f"--runs must be >= 1, got {args.runs}")
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-
+def _report_seed_run(sim: SimRun, out: Path) -> dict[str, Any]:
+    """Stations, Table 4 of the --seed run and the flight-direction test; writes JSON."""
+    cfg = sim.config
     print(f"stations ({cfg.layout}, {cfg.n_stations}):")
-    sim = run_simulation(cfg)
     for s in sim.stations:
         print(f"  {s.name}: {s.lat_deg:.2f} N {s.lon_deg:.2f} E {s.height_m:.0f} m")
-    (out / "stations.json").write_text(
-        json.dumps({"layout": cfg.layout, "stations": [asdict(s) for s in sim.stations]}, indent=2)
-    )
+    stations = {"layout": cfg.layout, "stations": [asdict(s) for s in sim.stations]}
+    (out / "stations.json").write_text(json.dumps(stations, indent=2))
     table4 = {"method1": sim.method1.rms(), "method2": sim.method2.rms()}
     (out / "table4.json").write_text(json.dumps(table4, indent=2))
     print(
         f"\nTable 4, RMS position error [m], seed {cfg.seed} "
         f"(1 s outputs, {sim.method2.t_s.size} epochs):"
     )
-    print(
-        _table(
-            [
-                ("method 1", table4["method1"]),
-                ("method 2", table4["method2"]),
-                ("EKF", sim.ekf.rms()),
-            ]
-        )
-    )
+    rows = [("method 1", table4["method1"]), ("method 2", table4["method2"])]
+    print(_table([*rows, ("EKF", sim.ekf.rms())]))
     gain = improvement(table4["method1"]["horizontal_m"], table4["method2"]["horizontal_m"])
     d1 = Direction.of(sim.method1)
     print(f"horizontal improvement of method 2 over method 1: {100 * gain:.1f} %")
@@ -231,48 +218,49 @@ def run(args: argparse.Namespace) -> int:
         f"(cross {d1.mean_cross_m:.1f} m), "
         f"behind the aircraft in {100 * d1.fraction_behind:.0f} % of epochs"
     )
-
-    sims = (
-        [sim, *run_many(replace(cfg, seed=cfg.seed + 1), args.runs - 1)] if args.runs > 1 else [sim]
-    )
-    pooled = {
-        name: pooled_rms([getattr(s, name) for s in sims]) for name in ("method1", "method2", "ekf")
-    }
-    print(f"\nTable 4 pooled over {len(sims)} runs (seeds {cfg.seed}..{cfg.seed + len(sims) - 1}):")
-    print(
-        _table(
-            [
-                ("method 1", pooled["method1"]),
-                ("method 2", pooled["method2"]),
-                ("EKF", pooled["ekf"]),
-            ]
-        )
-    )
     print(
         f"HDOP (3-D) {sim.hdop.min():.2f}..{sim.hdop.max():.2f}, "
         f"VDOP {sim.vdop.min():.1f}..{sim.vdop.max():.1f} (cruise {sim.vdop[180]:.1f})"
     )
-
     with (out / "dop.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["t_s", "hdop", "vdop", "hdop_aided"])
         for row in zip(sim.t_dop_s, sim.hdop, sim.vdop, sim.hdop_aided, strict=True):
             w.writerow([f"{v:.6g}" for v in row])
-    plots = _plot_errors(sim, out)
-
-    results: dict[str, Any] = {
+    return {
         "config": {
             k: str(v) if not isinstance(v, int | float) else v for k, v in asdict(cfg).items()
         },
         "table4_seed": table4 | {"ekf": sim.ekf.rms()},
-        "table4_pooled": pooled,
-        "runs": len(sims),
         "improvement_horizontal": gain,
         "method1_direction": asdict(d1),
         "method2_direction": asdict(Direction.of(sim.method2)),
     }
+
+
+def _report_pooled(sim: SimRun, runs: int) -> dict[str, Any]:
+    """Table 4 pooled over `runs` seeds starting at the --seed run."""
+    cfg = sim.config
+    sims = [sim, *run_many(replace(cfg, seed=cfg.seed + 1), runs - 1)] if runs > 1 else [sim]
+    names = ("method1", "method2", "ekf")
+    pooled = {name: pooled_rms([getattr(s, name) for s in sims]) for name in names}
+    print(f"\nTable 4 pooled over {len(sims)} runs (seeds {cfg.seed}..{cfg.seed + len(sims) - 1}):")
+    print(_table([(n.replace("method", "method "), pooled[n]) for n in names]))
+    return {"table4_pooled": pooled, "runs": len(sims)}
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = _config(args)
+    if args.runs < 1:
+        raise InputError(f"--runs must be >= 1, got {args.runs}")
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    sim = run_simulation(cfg)
+    results = _report_seed_run(sim, out)
+    results |= _report_pooled(sim, args.runs)
+    plots = _plot_errors(sim, out)
     if not args.no_fig9:
-        cells = fig9_study(replace(cfg, seed=cfg.seed), args.runs)
+        cells = fig9_study(cfg, args.runs)
         print(f"\nFig. 9 study, method 2 horizontal error [m] over {args.runs} runs per cell:")
         print(_fig9_text(cells))
         results["fig9"] = [asdict(c) | {"ratio": c.ratio} for c in cells]
