@@ -13,6 +13,7 @@ from service.mark.exact import solve_exact
 from service.mark.measure import measure_mark
 from service.mark.render import render_mark
 from service.mark.study import (
+    PITCH_ERROR_DEG,
     SPAN_GOAL_PX,
     run_study,
     scenario_grid,
@@ -35,16 +36,18 @@ def print_table() -> None:
     print(
         "| depression (deg) | views | found | span >= 20 px | paper theta err (deg) "
         "| paper GR err (%) | asin(y/x) GR err (%) | exact GR err (%) "
-        "| exact GR err, span >= 20 px (%) | exact theta err (deg) | h from D err (%) |"
+        "| exact GR err, span >= 20 px (%) | exact theta err (deg) | h from D err (%) "
+        f"| exact GR err, pitch off by {PITCH_ERROR_DEG:g} deg (%) |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for s in summarise(rows):
         print(
             f"| {s.depression_deg:g} | {s.views} | {s.found} | {s.views_span_ge_goal} "
             f"| {_fmt(s.paper_theta_err_deg, 2)} | {_fmt(s.paper_gr_err_pct, 1)} "
             f"| {_fmt(s.asin_gr_err_pct, 1)} | {_fmt(s.exact_gr_err_pct, 3)} "
             f"| {_fmt(s.exact_gr_err_pct_span_ge_goal, 3)} | {_fmt(s.exact_theta_err_deg, 4)} "
-            f"| {_fmt(s.altitude_from_d_err_pct, 2)} |"
+            f"| {_fmt(s.altitude_from_d_err_pct, 2)} "
+            f"| {_fmt(s.exact_gr_err_pct_pitch_error, 2)} |"
         )
     big = [r for r in rows if r.true_span_px >= SPAN_GOAL_PX]
     worst = max(

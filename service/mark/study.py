@@ -31,6 +31,7 @@ MARK_DIAMETER_M = 10.0
 NOISE_SIGMA = 2.0
 SPAN_GOAL_PX = 20.0
 VIEW_MARGIN_PX = 2.0
+PITCH_ERROR_DEG = 0.2  # an attitude error typical of a small AHRS, for the sensitivity column
 
 
 def study_cameras() -> dict[str, CameraIntrinsics]:
@@ -67,6 +68,7 @@ class StudyRow:
     exact_theta_err_deg: float | None
     exact_bearing_err_deg: float | None
     altitude_from_d_err_pct: float | None
+    exact_gr_err_pct_pitch_error: float | None
 
 
 def scenario_grid(cameras: dict[str, CameraIntrinsics]) -> Iterator[Scenario]:
@@ -114,7 +116,7 @@ def run_scenario(cam: CameraIntrinsics, sc: Scenario) -> StudyRow | None:
     img = render_mark(cam, scene, att, noise_sigma=NOISE_SIGMA, seed=sc.seed)
     m = measure_mark(img, MeasureParams())
     if m is None:
-        return StudyRow(sc, span, False, 0.0, *([None] * 8))
+        return StudyRow(sc, span, False, 0.0, *([None] * 9))
     paper = solve_paper(
         m.x_px,
         m.y_px,
@@ -128,6 +130,16 @@ def run_scenario(cam: CameraIntrinsics, sc: Scenario) -> StudyRow | None:
     asin_gr = scene.altitude_m / math.tan(max(math.asin(ratio), 1e-9))
     ex = solve_exact(cam, m.contour_uv, att, scene.altitude_m, scene.diameter_m)
     alt_d = ex.altitude_from_diameter_m
+    att_err = Attitude(
+        att.pitch_rad + math.radians(PITCH_ERROR_DEG),
+        att.roll_rad,
+        att.yaw_rad,
+        att.camera_tilt_rad,
+    )
+    try:
+        ex_err: float | None = solve_exact(cam, m.contour_uv, att_err, scene.altitude_m).gr_m
+    except InputError:  # the error tips part of the rim above the horizon
+        ex_err = None
     bearing_err = (ex.approach_angle_rad - scene.bearing_rad + math.pi) % (2 * math.pi) - math.pi
     return StudyRow(
         scenario=sc,
@@ -142,6 +154,7 @@ def run_scenario(cam: CameraIntrinsics, sc: Scenario) -> StudyRow | None:
         exact_theta_err_deg=math.degrees(ex.theta_rad - scene.depression_rad),
         exact_bearing_err_deg=math.degrees(bearing_err),
         altitude_from_d_err_pct=None if alt_d is None else _pct(alt_d, scene.altitude_m),
+        exact_gr_err_pct_pitch_error=None if ex_err is None else _pct(ex_err, scene.gr_m),
     )
 
 
@@ -173,6 +186,7 @@ class DepressionSummary:
     exact_gr_err_pct_span_ge_goal: tuple[float, float]
     exact_theta_err_deg: tuple[float, float]
     altitude_from_d_err_pct: tuple[float, float]
+    exact_gr_err_pct_pitch_error: tuple[float, float]
 
 
 def summarise(rows: list[StudyRow]) -> list[DepressionSummary]:
@@ -193,6 +207,9 @@ def summarise(rows: list[StudyRow]) -> list[DepressionSummary]:
                 exact_gr_err_pct_span_ge_goal=_abs_stats(r.exact_gr_err_pct for r in big),
                 exact_theta_err_deg=_abs_stats(r.exact_theta_err_deg for r in sel),
                 altitude_from_d_err_pct=_abs_stats(r.altitude_from_d_err_pct for r in sel),
+                exact_gr_err_pct_pitch_error=_abs_stats(
+                    r.exact_gr_err_pct_pitch_error for r in sel
+                ),
             )
         )
     return out
