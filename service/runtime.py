@@ -278,7 +278,13 @@ class Runtime:
             except queue.Empty:
                 return
             try:
-                fut.set_result(self._command(cmd))
+                result = self._command(cmd)
+                # Readers see the effect at once, not only from the next frame.
+                self._snapshot = dataclasses.replace(
+                    self._snapshot,
+                    recording_session=None if self.recorder is None else self.recorder.session_id,
+                )
+                fut.set_result(result)
             except Exception as exc:
                 fut.set_exception(exc)
 

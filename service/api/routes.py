@@ -22,6 +22,9 @@ from service.api.view import history_point, station_view
 from service.errors import InputError
 
 Ctx = Annotated[StationContext, Depends(get_ctx)]
+Auth = Annotated[
+    str | None, Header(description="Bearer <token> (server.token / RUNWAY_TRACKER_TOKEN)")
+]
 
 ERRORS: dict[int | str, dict[str, Any]] = {
     413: {"model": schemas.ErrorBody, "description": "request body too large"},
@@ -190,9 +193,6 @@ def build_router() -> APIRouter:
             ) from exc
         return schemas.ControlResult(ok=True, result=jsonable(result))
 
-    Auth = Annotated[
-        str | None, Header(description="Bearer <token> (server.token / RUNWAY_TRACKER_TOKEN)")
-    ]
     control: list[tuple[str, str, str]] = [
         ("/api/recording/start", "recording_start", "Start a manual recording session."),
         ("/api/recording/stop", "recording_stop", "Close the open recording session."),

@@ -11,7 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from calibration.station import GeodeticPoint, Station, camera_angles_deg, geodetic_to_enu
+from calibration.station import (
+    GeodeticPoint,
+    Station,
+    camera_angles_deg,
+    camera_to_runway,
+    geodetic_to_enu,
+)
 from service.api import schemas
 from service.guidance.compute import Guidance
 from service.runtime import Snapshot
@@ -186,6 +192,9 @@ def station_view(
         },
         pose={
             "position": station.camera_pose.position.model_dump(),
+            "position_runway_m": [
+                float(c) for c in camera_to_runway(station, np.zeros(3, dtype=np.float64))
+            ],
             "azimuth_deg": az,
             "elevation_deg": el,
             "roll_deg": roll,
