@@ -21,6 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "service.commands.replay",
     "calibration.cli",
     "service.commands.simulate",
+    "service.commands.evaluate",
     "service.commands.track",
     "service.commands.dme_sim",
     "service.commands.mark_range",

@@ -1,0 +1,1 @@
+"""Flight-test evaluation: compare a camera track with truth (simulator truth or GPS logs)."""

@@ -1,0 +1,118 @@
+"""Paper B's accuracy tables: per range band, error statistics of the camera track.
+
+Per band (by TRUE range) over the frames where the aircraft is visible:
+- n_visible: visible frames in the band; detection_rate: the share of them with a valid track;
+- over the detected frames (valid track and visible): for each camera axis (x right, y down,
+  z forward) the mean error, RMSE and STD of (track - truth), with STD the population
+  standard deviation (ddof=0, so RMSE^2 = mean^2 + STD^2 exactly); range_rmse_m of
+  (track range - true range); range_mean_abs_pct = 100 * mean(|range error| / true range);
+  wild_rate: the share of detected frames whose 3-D position error exceeds 20 % of the true
+  range.
+Bands with no detected frame report None for the error statistics (null in JSON).
+
+Paper B reports Table 1 (1.5-2.5 km) and Table 2 (< 2 km) in this form; its printed RMSE and
+STD do not satisfy RMSE^2 = mean^2 + STD^2, so its exact STD convention is unknown.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+# (key, lower bound inclusive, upper bound exclusive), metres of true range
+BANDS: tuple[tuple[str, float, float], ...] = (
+    ("<300", 0.0, 300.0),
+    ("300-800", 300.0, 800.0),
+    ("800-1500", 800.0, 1500.0),
+    ("1500-2500", 1500.0, 2500.0),
+    ("<2000", 0.0, 2000.0),
+    ("all", 0.0, math.inf),
+)
+METRIC_KEYS = (
+    "n_visible", "detection_rate",
+    "x_mean_m", "x_rmse_m", "x_std_m",
+    "y_mean_m", "y_rmse_m", "y_std_m",
+    "z_mean_m", "z_rmse_m", "z_std_m",
+    "range_rmse_m", "range_mean_abs_pct", "wild_rate",
+)  # fmt: skip
+WILD_FRACTION = 0.2
+
+
+@dataclass(frozen=True, slots=True)
+class Matched:
+    """Track and truth on common samples (one per frame).
+
+    t_s: (N,) image time. pos_true_m, pos_track_m: (N, 3) camera frame (NaN where unknown).
+    range_true_m, range_track_m: (N,). visible: (N,) truth says the aircraft is in view.
+    detected: (N,) the track is valid with a finite position.
+    """
+
+    t_s: FloatArray
+    pos_true_m: FloatArray
+    pos_track_m: FloatArray
+    range_true_m: FloatArray
+    range_track_m: FloatArray
+    visible: BoolArray
+    detected: BoolArray
+
+
+def _f(x: float) -> float | None:
+    return None if not math.isfinite(x) else float(x)
+
+
+def band_metrics(m: Matched, lo_m: float, hi_m: float) -> dict[str, float | int | None]:
+    in_band = m.visible & (m.range_true_m >= lo_m) & (m.range_true_m < hi_m)
+    n_vis = int(in_band.sum())
+    det = in_band & m.detected
+    n_det = int(det.sum())
+    out: dict[str, float | int | None] = {
+        "n_visible": n_vis,
+        "detection_rate": _f(n_det / n_vis) if n_vis else None,
+    }
+    err = m.pos_track_m[det] - m.pos_true_m[det]  # (n_det, 3)
+    for k, axis in enumerate("xyz"):
+        if n_det:
+            e = err[:, k]
+            out[f"{axis}_mean_m"] = _f(float(e.mean()))
+            out[f"{axis}_rmse_m"] = _f(math.sqrt(float(np.mean(e**2))))
+            out[f"{axis}_std_m"] = _f(float(e.std()))
+        else:
+            out[f"{axis}_mean_m"] = out[f"{axis}_rmse_m"] = out[f"{axis}_std_m"] = None
+    if n_det:
+        r_err = m.range_track_m[det] - m.range_true_m[det]
+        out["range_rmse_m"] = _f(math.sqrt(float(np.mean(r_err**2))))
+        out["range_mean_abs_pct"] = _f(100.0 * float(np.mean(np.abs(r_err) / m.range_true_m[det])))
+        wild = np.linalg.norm(err, axis=1) > WILD_FRACTION * m.range_true_m[det]
+        out["wild_rate"] = _f(float(wild.mean()))
+    else:
+        out["range_rmse_m"] = out["range_mean_abs_pct"] = out["wild_rate"] = None
+    return out
+
+
+def all_bands(m: Matched) -> dict[str, dict[str, float | int | None]]:
+    return {key: band_metrics(m, lo, hi) for key, lo, hi in BANDS}
+
+
+def format_table(bands: dict[str, dict[str, float | int | None]]) -> str:
+    """A plain-text table, one row per band (paper B Tables 1-2 layout, all axes)."""
+    head = (f"{'band (m)':>10} {'n_vis':>6} {'det%':>6} "
+            + " ".join(f"{a + '_' + s:>8}" for a in "xyz" for s in ("mean", "rmse", "std"))
+            + f" {'r_rmse':>8} {'|r|%':>6} {'wild%':>6}")  # fmt: skip
+    lines = [head, "-" * len(head)]
+
+    def num(v: float | int | None, w: int, scale: float = 1.0, prec: int = 2) -> str:
+        return f"{'-':>{w}}" if v is None else f"{float(v) * scale:>{w}.{prec}f}"
+
+    for key, row in bands.items():
+        cells = [f"{key:>10}", f"{row['n_visible']:>6}", num(row["detection_rate"], 6, 100, 1)]
+        cells += [num(row[f"{a}_{s}_m"], 8) for a in "xyz" for s in ("mean", "rmse", "std")]
+        cells += [num(row["range_rmse_m"], 8), num(row["range_mean_abs_pct"], 6),
+                  num(row["wild_rate"], 6, 100, 1)]  # fmt: skip
+        lines.append(" ".join(cells))
+    return "\n".join(lines)
