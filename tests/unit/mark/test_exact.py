@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from calibration.camera_file import CameraIntrinsics
 from service.errors import InputError
@@ -122,3 +124,30 @@ def test_exact_gr_within_1pct_wherever_the_mark_spans_20px() -> None:
     by_dep = {s.depression_deg: s for s in summarise(rows)}
     assert by_dep[80.0].paper_gr_err_pct[0] > 100.0
     assert by_dep[15.0].paper_gr_err_pct[0] < 10.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    pitch=st.floats(-15, 15),
+    roll=st.floats(-30, 30),
+    yaw=st.floats(-170, 170),
+    dep=st.floats(3, 80),
+    h=st.floats(20, 300),
+    rel_bearing=st.floats(-8, 8),
+)
+def test_exact_round_trip_property(
+    pitch: float, roll: float, yaw: float, dep: float, h: float, rel_bearing: float
+) -> None:
+    """Any attitude and place with the rim in view: the projected rim solves back exactly."""
+    att = Attitude(pitch * DEG, roll * DEG, yaw * DEG, (dep + pitch) * DEG)
+    scene = MarkScene(h / math.tan(dep * DEG), (yaw + rel_bearing) * DEG, h)
+    try:
+        rim = project_rim(CAM, scene, att, 360)
+    except InputError:
+        assume(False)
+    w, hh = CAM.image_size_wh
+    assume(rim.min() > 0 and rim[:, 0].max() < w and rim[:, 1].max() < hh)
+    ex = solve_exact(CAM, rim, att, h, 10.0)
+    assert ex.gr_m == pytest.approx(scene.gr_m, rel=1e-5)
+    assert ex.altitude_from_diameter_m == pytest.approx(h, rel=1e-4)
+    assert ex.bearing_rad == pytest.approx(rel_bearing * DEG, abs=1e-5)
