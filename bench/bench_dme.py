@@ -6,6 +6,7 @@ Prints figures; asserts nothing. Run: .venv/bin/python bench/bench_dme.py
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -16,8 +17,7 @@ from service.dme.simulation import SimConfig, run_simulation
 from service.dme.solver import RangeObservation, solve_fix
 
 
-def _per_call(fn: object, n: int) -> float:
-    assert callable(fn)
+def _per_call(fn: Callable[[], object], n: int) -> float:
     t0 = time.perf_counter()
     for _ in range(n):
         fn()
