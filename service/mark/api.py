@@ -3,7 +3,7 @@
 One route, two bodies, chosen by Content-Type:
 - `application/json`: the paper's inputs {x, y, altitude_m, pitch_deg, roll_deg, yaw_deg,
   approach_angle_deg, diameter_m} -> theta_deg, gr_m, sr_m, gr_prime_m, d1_m, d2_m.
-- `multipart/form-data`: parts `image` (PNG/JPEG/...) and `camera` (OpenCV or ROS camera
+- `multipart/form-data`: parts `image` (PNG or JPEG) and `camera` (OpenCV or ROS camera
   file), fields altitude_m, pitch_deg, roll_deg, yaw_deg, camera_tilt_deg,
   approach_angle_deg, diameter_m, exact (bool) -> the same keys plus `measurement` and, with
   exact, `exact`.
@@ -197,18 +197,69 @@ def _load_uploaded_camera(data: bytes, filename: str | None) -> CameraIntrinsics
         path.write_bytes(data)
         try:
             return load_camera(path)
+        except (ValueError, TypeError, KeyError, cv2.error) as exc:  # untrusted upload
+            raise InputError("camera: the uploaded file is not a usable camera file") from exc
         except CalibrationError as exc:
             # the temporary path means nothing to the client
             raise InputError(f"camera: {str(exc).replace(str(path), 'the uploaded file')}") from exc
+
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+JPEG_SOI = b"\xff\xd8"
+# JPEG start-of-frame markers (C0-CF without DHT C4, JPG C8, DAC CC) carry the image size
+JPEG_SOF_MARKERS = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+JPEG_STANDALONE_MARKERS = frozenset({0x01, *range(0xD0, 0xD9)})
+JPEG_SOS = 0xDA
+
+
+def image_size_from_header(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from a PNG or JPEG header, without decoding; None for anything else.
+
+    Checked against the camera file before decoding, so a small compressed upload cannot make
+    the decoder allocate a huge image.
+    """
+    if data.startswith(PNG_SIGNATURE) and len(data) >= 24 and data[12:16] == b"IHDR":
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if not data.startswith(JPEG_SOI):
+        return None
+    i = 2
+    while i + 4 <= len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in JPEG_STANDALONE_MARKERS:
+            i += 2
+            continue
+        length = int.from_bytes(data[i + 2 : i + 4], "big")
+        if marker in JPEG_SOF_MARKERS and i + 9 <= len(data):
+            height = int.from_bytes(data[i + 5 : i + 7], "big")
+            width = int.from_bytes(data[i + 7 : i + 9], "big")
+            return width, height
+        if marker == JPEG_SOS or length < 2:
+            return None
+        i += 2 + length
+    return None
 
 
 def _solve_image(
     image_bytes: bytes, camera_bytes: bytes, camera_name: str | None, f: MarkRangeImageFields
 ) -> MarkRangeResponse:
     cam = _load_uploaded_camera(camera_bytes, camera_name)
+    size = image_size_from_header(image_bytes)
+    if size is None:
+        raise InputError("image: expected a PNG or JPEG file")
+    if size != cam.image_size_wh:
+        cw, ch = cam.image_size_wh
+        raise InputError(
+            f"the camera file is for {cw}x{ch} images but the image is {size[0]}x{size[1]}: "
+            "use the camera file calibrated for this camera and resolution"
+        )
     img = cv2.imdecode(np.frombuffer(image_bytes, dtype=np.uint8), cv2.IMREAD_GRAYSCALE)
     if img is None:
-        raise InputError("image: cannot decode the upload as an image (expected PNG, JPEG, ...)")
+        raise InputError("image: cannot decode the upload as a PNG or JPEG image")
     att = Attitude(
         math.radians(f.pitch_deg),
         math.radians(f.roll_deg),

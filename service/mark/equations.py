@@ -265,10 +265,15 @@ def solve_paper(
     validate_inputs(
         x, y, altitude_m, **angles, approach_angle_rad=approach_angle_rad, diameter_m=diameter_m
     )
+    ratio = eq4_y_from_pitch(eq12_y_prime_from_yaw(y, yaw_rad), pitch_rad) / eq8_x_from_roll(
+        x, roll_rad
+    )
+    if not (math.isfinite(ratio) and ratio > 0.0):
+        raise InputError(f"x = {x:g} and y = {y:g} give no usable axis ratio y/x, got {ratio:g}")
     theta = eq13_theta_rad(y, x, **angles)
     gr = eq14_ground_range_m(altitude_m, x, y, **angles)
     sr = eq15_slant_range_m(altitude_m, y, x, **angles)
-    return PaperSolution(
+    sol = PaperSolution(
         theta_rad=theta,
         gr_m=gr,
         sr_m=sr,
@@ -276,3 +281,6 @@ def solve_paper(
         d1_m=eq17_d1_m(gr, diameter_m, approach_angle_rad),
         d2_m=eq18_d2_m(gr, diameter_m, approach_angle_rad),
     )
+    if not all(math.isfinite(v) for v in sol.as_edge_dict().values()):
+        raise InputError(f"x = {x:g} and y = {y:g} give no finite range (y/x = {ratio:g})")
+    return sol

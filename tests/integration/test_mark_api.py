@@ -17,7 +17,7 @@ import uvicorn
 from fastapi import FastAPI
 
 from calibration.camera_file import CameraIntrinsics, save_opencv_camera, save_ros_camera
-from service.mark.api import build_router
+from service.mark.api import PNG_SIGNATURE, build_router, image_size_from_header
 from service.mark.attitude import Attitude
 from service.mark.render import MarkScene, render_mark
 
@@ -205,6 +205,9 @@ def test_image_bad_input_is_422(
 def test_image_broken_uploads_are_422(client: httpx.Client, uploads: dict[str, bytes]) -> None:
     r = _post_image(client, b"not an image at all", uploads["camera"])
     assert r.status_code == 422
+    assert "image: expected a PNG or JPEG file" in r.json()["detail"]
+    r = _post_image(client, uploads["image"][:200], uploads["camera"])  # header, no pixels
+    assert r.status_code == 422
     assert "image: cannot decode" in r.json()["detail"]
     r = _post_image(client, uploads["image"], b"camera_matrix: nope")
     assert r.status_code == 422
@@ -246,3 +249,36 @@ def test_openapi_lists_both_bodies(client: httpx.Client) -> None:
     spec = client.get("/openapi.json").json()
     content = spec["paths"]["/api/mark-range"]["post"]["requestBody"]["content"]
     assert {"application/json", "multipart/form-data"} <= set(content)
+
+
+def test_image_header_size_checked_before_decoding(
+    client: httpx.Client, uploads: dict[str, bytes]
+) -> None:
+    """A PNG header claiming 20000x20000 is refused without decoding; non-PNG/JPEG too."""
+    fake = PNG_SIGNATURE + b"\x00\x00\x00\x0dIHDR" + (20000).to_bytes(4, "big") * 2 + b"\x08\x00"
+    r = _post_image(client, fake, uploads["camera"])
+    assert r.status_code == 422
+    assert "the image is 20000x20000" in r.json()["detail"]
+    ok, bmp = cv2.imencode(".bmp", np.zeros((48, 64), np.uint8))
+    assert ok
+    r = _post_image(client, bytes(bmp), uploads["camera"])
+    assert r.status_code == 422
+    assert "expected a PNG or JPEG file" in r.json()["detail"]
+
+
+def test_jpeg_upload_and_header_parser(client: httpx.Client, uploads: dict[str, bytes]) -> None:
+    img = render_mark(CAM, SCENE, ATT, noise_sigma=2.0, seed=9)
+    ok, jpg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 95])
+    assert ok
+    assert image_size_from_header(bytes(jpg)) == (640, 480)
+    assert image_size_from_header(uploads["image"]) == (640, 480)
+    assert image_size_from_header(b"\xff\xd8\xff") is None
+    r = _post_image(client, bytes(jpg), uploads["camera"], exact="1")
+    assert r.status_code == 200, r.text
+    assert r.json()["exact"]["gr_m"] == pytest.approx(SCENE.gr_m, rel=0.01)
+
+
+def test_json_extreme_extents_are_422(client: httpx.Client) -> None:
+    r = client.post("/api/mark-range", json={"x": 1e308, "y": 1e-308, "altitude_m": 300})
+    assert r.status_code == 422
+    assert "axis ratio" in r.json()["detail"]

@@ -162,3 +162,13 @@ def test_bad_input_raises_input_error(override: dict[str, float], message: str) 
     x, y, h = args.pop("x"), args.pop("y"), args.pop("altitude_m")
     with pytest.raises(InputError, match=message.replace("(", r"\(")):
         eq.solve_paper(x, y, h, **args)
+
+
+@pytest.mark.parametrize(
+    ("x", "y", "message"),
+    [(1e308, 1e-308, "no usable axis ratio"), (1e10, 1e-300, "no finite range")],
+    ids=["ratio-underflow", "gr-overflow"],
+)
+def test_extreme_extents_raise_input_error(x: float, y: float, message: str) -> None:
+    with pytest.raises(InputError, match=message):
+        eq.solve_paper(x, y, 300.0)
