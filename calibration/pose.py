@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 import pymap3d
+from pydantic import ValidationError
 
 from calibration.camera_file import CameraIntrinsics
 from calibration.errors import CalibrationError
@@ -342,8 +343,8 @@ def runway_from_survey(points: list[SurveyPoint], opts: RunwayOptions) -> Runway
             length_m=length if length is not None else 800.0,
             width_m=opts.width_m,
         )
-    except ValueError as exc:
-        raise CalibrationError(f"runway: {exc}") from exc
+    except ValidationError as exc:
+        raise CalibrationError(f"runway: {_first_error(exc)}") from exc
 
 
 def build_station(
@@ -353,5 +354,11 @@ def build_station(
         return Station(
             name=name, camera_pose=pose, runway=runway, geoid_separation_m=geoid_separation_m
         )
-    except ValueError as exc:
-        raise CalibrationError(f"station: {exc}") from exc
+    except ValidationError as exc:
+        raise CalibrationError(f"station: {_first_error(exc)}") from exc
+
+
+def _first_error(exc: ValidationError) -> str:
+    first = exc.errors()[0]
+    field = ".".join(str(x) for x in first["loc"])
+    return f"field '{field}': {first['msg']} (got {first.get('input')!r})"

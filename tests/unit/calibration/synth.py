@@ -122,19 +122,30 @@ def corners_uv(cam: TrueCamera, spec: BoardSpec, pose: BoardPose) -> FloatArray:
     return project(cam, pts)
 
 
-class Renderer:
-    """Renders views of one board through one camera; the ray grid is computed once."""
+_RAY_CACHE: dict[bytes, FloatArray] = {}
 
-    def __init__(self, cam: TrueCamera, spec: BoardSpec, ss: int = 3) -> None:
-        self.cam, self.spec, self.ss = cam, spec, ss
+
+def _ray_grid(cam: TrueCamera, ss: int) -> FloatArray:
+    """(H*ss * W*ss, 3) rays (x, y, 1) of every sample point; cached, it is the slow part."""
+    key = cam.k.tobytes() + cam.dist.tobytes() + np.array([*cam.size_wh, ss]).tobytes()
+    if key not in _RAY_CACHE:
         w, h = cam.size_wh
         offs = (np.arange(ss) + 0.5) / ss - 0.5
         us = (np.arange(w)[:, None] + offs[None, :]).ravel()
         vs = (np.arange(h)[:, None] + offs[None, :]).ravel()
         gu, gv = np.meshgrid(us, vs)  # (h*ss, w*ss)
         xy = undistort_pixels(cam, np.column_stack([gu.ravel(), gv.ravel()]))
-        self._rays = np.column_stack([xy, np.ones(len(xy))])  # (M, 3)
-        self._shape = gu.shape
+        _RAY_CACHE[key] = np.column_stack([xy, np.ones(len(xy))])
+    return _RAY_CACHE[key]
+
+
+class Renderer:
+    """Renders views of one board through one camera; the ray grid is computed once."""
+
+    def __init__(self, cam: TrueCamera, spec: BoardSpec, ss: int = 3) -> None:
+        self.cam, self.spec, self.ss = cam, spec, ss
+        self._rays = _ray_grid(cam, ss)  # (h*ss*w*ss, 3)
+        self._shape = (cam.size_wh[1] * ss, cam.size_wh[0] * ss)
         tex = render_board(spec, TEXTURE_PX_PER_MM, TEXTURE_MARGIN_MM).astype(np.float32)
         self._texture = 35.0 + tex * (205.0 / 255.0)  # print contrast, not pure black/white
         first = TEXTURE_MARGIN_MM + (spec.square_mm if spec.kind == "checkerboard" else 0.0)
@@ -170,7 +181,7 @@ class Renderer:
         return np.asarray(np.clip(np.rint(img), 0, 255), dtype=np.uint8)
 
 
-# Ten views: tilts of 25-40 degrees about both axes, the board placed over the whole image.
+# Twelve views: tilts of 20-40 degrees about both axes, the board placed over the whole image.
 VIEW_TABLE: tuple[tuple[float, float, float, tuple[float, float]], ...] = (
     (0.0, 0.0, 0.0, (0.5, 0.5)),
     (35.0, 0.0, 5.0, (0.5, 0.5)),
@@ -182,12 +193,39 @@ VIEW_TABLE: tuple[tuple[float, float, float, tuple[float, float]], ...] = (
     (25.0, -25.0, 20.0, (0.3, 0.7)),
     (-25.0, -25.0, -20.0, (0.7, 0.7)),
     (20.0, -30.0, 30.0, (0.5, 0.4)),
+    (-30.0, 20.0, -25.0, (0.3, 0.5)),
+    (30.0, 20.0, 25.0, (0.7, 0.5)),
 )
 
 
-def view_poses(cam: TrueCamera, spec: BoardSpec, fill: float = 0.55) -> list[BoardPose]:
-    """Poses from VIEW_TABLE at a distance where the board spans ~fill of the image width."""
+def view_poses(
+    cam: TrueCamera, spec: BoardSpec, fill: float, spread: float = 1.0, whole: bool = True
+) -> list[BoardPose]:
+    """Poses from VIEW_TABLE at a distance where the board spans ~fill of the image width.
+
+    spread scales the placements away from the centre; whole=True moves a board back until
+    all its corners are at least 8 px inside the image (a checkerboard must be seen whole).
+    """
     w_m = spec.size_mm[0] / 1000.0
     hfov_half = math.atan(cam.size_wh[0] / (2 * cam.k[0, 0]))
     distance = w_m / (2 * math.tan(hfov_half) * fill)
-    return [board_pose(cam, spec, tx, ty, rz, c, distance) for tx, ty, rz, c in VIEW_TABLE]
+    poses = []
+    for tx, ty, rz, (fu, fv) in VIEW_TABLE:
+        c = (0.5 + spread * (fu - 0.5), 0.5 + spread * (fv - 0.5))
+        d = distance
+        pose = board_pose(cam, spec, tx, ty, rz, c, d)
+        while whole and not _inside(corners_uv(cam, spec, pose), cam.size_wh, 8.0):
+            d *= 1.05
+            pose = board_pose(cam, spec, tx, ty, rz, c, d)
+        poses.append(pose)
+    return poses
+
+
+def _inside(uv: FloatArray, size_wh: tuple[int, int], margin: float) -> bool:
+    w, h = size_wh
+    return bool(
+        np.all(uv[:, 0] > margin)
+        and np.all(uv[:, 0] < w - 1 - margin)
+        and np.all(uv[:, 1] > margin)
+        and np.all(uv[:, 1] < h - 1 - margin)
+    )
