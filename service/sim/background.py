@@ -54,7 +54,7 @@ def _periodic_noise(rng: np.random.Generator, shape: tuple[int, int], beta: floa
     white = rng.standard_normal(shape)
     fy = np.fft.fftfreq(shape[0])[:, None]
     fx = np.fft.rfftfreq(shape[1])[None, :]
-    f = np.sqrt(fx**2 + (fy * 1.5) ** 2)
+    f = np.sqrt((fx * 2.0) ** 2 + fy**2)  # features twice as wide as tall
     f[0, 0] = 1.0
     spec = np.fft.rfft2(white) / f**beta
     spec[0, 0] = 0.0
@@ -92,10 +92,10 @@ def build_background(sc: Scenario, cam: CameraIntrinsics, station: Station) -> B
     cam_h = sc.cam_rwy_m[2]
     # tree line: distance and height vary with azimuth; buildings in a few azimuth spans
     az_deg = np.degrees(az)
-    n_az = 3600
-    prof = _periodic_noise(rng, (1, n_az), 1.2)[0]
-    tree_h = 12.0 + 4.0 * prof + 2.0 * rng.standard_normal(n_az) * 0.3
-    tree_d = 1500.0 + 500.0 * _periodic_noise(rng, (1, n_az), 2.0)[0]
+    n_az = 36000  # 0.01 deg bins: finer than a pixel (0.016 deg at 20 deg HFOV, 1280 px)
+    crowns = _periodic_noise(rng, (1, n_az), 0.8)[0]
+    tree_h = np.clip(15.0 + 2.5 * _periodic_noise(rng, (1, n_az), 1.0)[0] + 1.2 * crowns, 6, 25)
+    tree_d = np.clip(1100.0 + 250.0 * _periodic_noise(rng, (1, n_az), 1.5)[0], 600, 2000)
     top = np.arctan2(np.clip(tree_h - cam_h, 0.5, None), tree_d)
     idx = ((az_deg + 180.0) / 360.0 * n_az).astype(np.int64) % n_az
     tree_top = top[idx]
@@ -103,7 +103,7 @@ def build_background(sc: Scenario, cam: CameraIntrinsics, station: Station) -> B
     roof = np.full(n_az, -1.0)
     for _ in range(6):
         a0 = rng.integers(0, n_az)
-        span = rng.integers(8, 40)
+        span = rng.integers(80, 400)
         hb = rng.uniform(6, 14)
         db = rng.uniform(700, 1400)
         roof[np.arange(a0, a0 + span) % n_az] = math.atan2(hb - cam_h, db)

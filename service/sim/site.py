@@ -80,6 +80,8 @@ def build_station(sc: Scenario) -> Station:
     # directions (ENU about the camera) to the path over the run
     ts = np.linspace(0.0, sc.duration_s, 64)
     pts_rwy = np.array([state_at(sc, float(t)).pos_rwy_m for t in ts])
+    if sc.kind == "departure":  # aim at the climb-out, not at the pass beside the camera
+        pts_rwy = pts_rwy[pts_rwy[:, 0] > sc.cam_rwy_m[0] + 150.0]
     lla = enu_to_geodetic(runway.threshold, pts_rwy @ _rwy_axes_enu(runway.heading_deg))
     d = geodetic_to_enu(cam_pos, lla)
     mean_dir = d[len(d) // 2] / np.linalg.norm(d[len(d) // 2])
