@@ -195,3 +195,44 @@ def track_cameras(
         obs = obs[1:]
     updates = [ekf.TimedUpdate(o.t_s, partial(update_camera, obs=o)) for o in obs]
     return ekf.run_filter(initial, updates, t_out_s, q_m2_s3)
+
+
+def step_camera(
+    state: ekf.EkfState | None,
+    obs: CameraObservation,
+    q_m2_s3: float,
+    max_late_s: float = 1.0,
+) -> ekf.EkfState:
+    """One live fusion step, `state = step_camera(state, obs, q)`, for cameras whose frames
+    arrive unsynchronised and with different latencies.
+
+    - No state yet: start at the observation (velocity unknown, sigma 100 m/s).
+    - obs.t_s >= state.t_s: predict to obs.t_s, then the range/azimuth/elevation update.
+    - A late frame (obs.t_s < state.t_s, at most max_late_s old): paper C's projection
+      (eqs. 5-7) applied to the measurement: its position p_i is moved to the state's time
+      with the filter's velocity, p_i + V (t - t_i), its covariance inflated by
+      dt^2 P_vv, and it updates the state as a position measurement (the correlation
+      between V and the state is neglected, a documented approximation).
+    Raises InputError for a frame older than max_late_s.
+    """
+    if state is None:
+        sig = math.sqrt(float(np.trace(obs.covariance_enu_m2())))
+        return ekf.initial_state(obs.t_s, obs.position_enu_m(), np.zeros(3), sig, 100.0)
+    if obs.t_s >= state.t_s:
+        return update_camera(ekf.predict(state, obs.t_s, q_m2_s3), obs)
+    dt = state.t_s - obs.t_s
+    if dt > max_late_s:
+        raise InputError(
+            f"camera frame is {dt:.3f} s older than the fused state; at most {max_late_s} s "
+            "late frames are projected, older ones must be dropped"
+        )
+    projected = obs.position_enu_m() + state.vel_m_s * dt
+    r = obs.covariance_enu_m2() + dt**2 * state.p_cov[3:, 3:]
+    h = np.hstack([np.eye(3), np.zeros((3, 3))])
+    return ekf.update(state, projected - state.pos_m, h, r)
+
+
+def estimate_at(state: ekf.EkfState, t_s: float, q_m2_s3: float) -> tuple[FloatArray, FloatArray]:
+    """(3,) position and (3, 3) covariance of the fused state predicted to t_s (>= state)."""
+    out = ekf.predict(state, max(t_s, state.t_s), q_m2_s3)
+    return out.pos_m, out.p_cov[:3, :3]

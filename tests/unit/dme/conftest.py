@@ -1,4 +1,4 @@
-"""Shared constellations for the paper-C unit tests (built in code, no files)."""
+"""Fixtures for the paper-C unit tests."""
 
 from __future__ import annotations
 
@@ -6,16 +6,10 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from service.dme.geodesy import enu_to_ecef, geodetic_to_ecef
+from service.dme.geodesy import geodetic_to_ecef
+from tests.unit.dme.scene import enu_stations
 
 FloatArray = npt.NDArray[np.float64]
-ORIGIN = (36.25, 127.25, 0.0)
-
-
-def enu_stations(coords_km: list[tuple[float, float]], height_m: float = 50.0) -> FloatArray:
-    """(n, 3) ECEF stations from East/North kilometres about ORIGIN."""
-    enu = np.array([[e * 1e3, n * 1e3, height_m] for e, n in coords_km])
-    return enu_to_ecef(enu, *ORIGIN)
 
 
 @pytest.fixture

@@ -8,7 +8,7 @@ import pytest
 from service.dme.dop import dop_at, dop_from_los, horizontal_error_m
 from service.dme.errors import DegenerateGeometryError, InsufficientStationsError
 from service.dme.geodesy import geodetic_to_ecef
-from tests.unit.dme.conftest import enu_stations
+from tests.unit.dme.scene import enu_stations
 
 
 def test_four_stations_on_the_horizon_give_hdop_one() -> None:

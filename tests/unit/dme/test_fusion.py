@@ -6,12 +6,15 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
+from service.dme import ekf
 from service.dme.errors import InsufficientStationsError
 from service.dme.fusion import (
     CameraObservation,
+    estimate_at,
     fuse_at_epoch,
     observation_from_camera_fix,
     range_az_el,
+    step_camera,
     track_cameras,
 )
 from service.errors import InputError
@@ -128,3 +131,51 @@ def test_bad_camera_inputs() -> None:
     fix = CameraFix(0.0, np.zeros(3), np.eye(3), 1.0, 1.0)
     with pytest.raises(InputError, match="non-zero"):
         observation_from_camera_fix(fix, cam, np.eye(3), 1e-3)
+
+
+def test_live_step_matches_the_batch_filter_for_in_order_frames() -> None:
+    rng = np.random.default_rng(4)
+    obs = sorted(
+        _camera_stream(rng, CAMS[0], 0.0, 60) + _camera_stream(rng, CAMS[1], 0.05, 60),
+        key=lambda o: o.t_s,
+    )
+    state: ekf.EkfState | None = None
+    for o in obs:
+        state = step_camera(state, o, 4.0)
+    assert state is not None
+    pos, cov = estimate_at(state, 6.5, 4.0)
+    batch_pos, batch_cov = track_cameras(obs, np.array([6.5]), 4.0)
+    np.testing.assert_allclose(pos, batch_pos[0], atol=1e-6)
+    np.testing.assert_allclose(cov, batch_cov[0], atol=1e-6)
+
+
+def test_late_frames_are_projected_and_help() -> None:
+    """Camera B's frames arrive 0.3 s late (after A's newer frames): projecting them to the
+    state's time (paper C) beats dropping them."""
+    rng = np.random.default_rng(8)
+    a = _camera_stream(rng, CAMS[0], 0.0)
+    b = _camera_stream(rng, CAMS[1], 0.05)
+    arrivals = sorted([(o.t_s, o) for o in a] + [(o.t_s + 0.3, o) for o in b], key=lambda x: x[0])
+    with_late: ekf.EkfState | None = None
+    dropped: ekf.EkfState | None = None
+    err_late, err_drop = [], []
+    for _, o in arrivals:
+        with_late = step_camera(with_late, o, 4.0)
+        if dropped is None or o.t_s >= dropped.t_s:
+            dropped = step_camera(dropped, o, 4.0)
+        if o.t_s > 3.0 and o.camera_enu_m is CAMS[0]:
+            truth = P0 + V * with_late.t_s
+            err_late.append(with_late.pos_m - truth)
+            err_drop.append(dropped.pos_m - P0 - V * dropped.t_s)
+    rms_late = float(np.sqrt(np.mean(np.sum(np.square(err_late), axis=1))))
+    rms_drop = float(np.sqrt(np.mean(np.sum(np.square(err_drop), axis=1))))
+    assert rms_late < 0.95 * rms_drop
+
+
+def test_too_late_frame_is_refused() -> None:
+    rng = np.random.default_rng(1)
+    o1, o2 = _camera_stream(rng, CAMS[0], 0.0, 2)
+    state = step_camera(step_camera(None, o2, 4.0), o1, 4.0, max_late_s=1.0)  # 0.1 s late: ok
+    assert state.t_s == o2.t_s
+    with pytest.raises(InputError, match="older than the fused state"):
+        step_camera(state, o1, 4.0, max_late_s=0.05)

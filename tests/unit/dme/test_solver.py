@@ -12,7 +12,7 @@ from service.dme.errors import (
 from service.dme.geodesy import ecef_to_enu, ecef_to_geodetic, enu_to_ecef, geodetic_to_ecef
 from service.dme.solver import RangeObservation, coast, solve_fix
 from service.errors import InputError
-from tests.unit.dme.conftest import ORIGIN, enu_stations
+from tests.unit.dme.scene import ORIGIN, enu_stations
 
 FloatArray = npt.NDArray[np.float64]
 
