@@ -265,9 +265,9 @@ def solve_paper(
     validate_inputs(
         x, y, altitude_m, **angles, approach_angle_rad=approach_angle_rad, diameter_m=diameter_m
     )
-    ratio = eq4_y_from_pitch(eq12_y_prime_from_yaw(y, yaw_rad), pitch_rad) / eq8_x_from_roll(
-        x, roll_rad
-    )
+    y_corr = eq4_y_from_pitch(eq12_y_prime_from_yaw(y, yaw_rad), pitch_rad)
+    x_corr = eq8_x_from_roll(x, roll_rad)
+    ratio = y_corr / x_corr if x_corr > 0.0 else math.inf
     if not (math.isfinite(ratio) and ratio > 0.0):
         raise InputError(f"x = {x:g} and y = {y:g} give no usable axis ratio y/x, got {ratio:g}")
     theta = eq13_theta_rad(y, x, **angles)

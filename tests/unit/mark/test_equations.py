@@ -166,8 +166,12 @@ def test_bad_input_raises_input_error(override: dict[str, float], message: str) 
 
 @pytest.mark.parametrize(
     ("x", "y", "message"),
-    [(1e308, 1e-308, "no usable axis ratio"), (1e10, 1e-300, "no finite range")],
-    ids=["ratio-underflow", "gr-overflow"],
+    [
+        (1e308, 1e-308, "no usable axis ratio"),
+        (5e-324, 1.0, "no usable axis ratio"),
+        (1e10, 1e-300, "no finite range"),
+    ],
+    ids=["ratio-underflow", "x-subnormal", "gr-overflow"],
 )
 def test_extreme_extents_raise_input_error(x: float, y: float, message: str) -> None:
     with pytest.raises(InputError, match=message):
