@@ -25,6 +25,7 @@ from service.dme import ekf
 from service.dme.dop import dop_at
 from service.dme.geodesy import ecef_to_geodetic, geodetic_to_ecef, rotation_enu_from_ecef
 from service.dme.layouts import GroundStation, layout_stations
+from service.dme.projection import LosModel
 from service.dme.range_model import DmeChannel, reply_time_s, slant_range_m
 from service.dme.solver import Fix, RangeObservation, coast, solve_fix
 from service.dme.trajectory import DEPARTURE_DEG, END_S, GROUND_HEIGHT_M, PaperTrajectory
@@ -48,6 +49,8 @@ class SimConfig:
     velocity_source: VelocitySource = "sensor"
     velocity_sigma_m_s: float = 0.5  # chosen: IRU-grade velocity, per axis
     ekf_q_m2_s3: float = 2.0  # chosen: white-acceleration PSD of the EKF
+    altitude_aiding: bool = True  # paper: horizontal from DME, vertical from a sensor
+    los_model: LosModel = "exact"  # "paper": eqs. (6)-(7) as printed
     channel: DmeChannel = DmeChannel.X
 
     def validate(self) -> None:
@@ -200,7 +203,14 @@ def _batch_fixes(
             if fixes
             else prior
         )
-        fix = solve_fix(iv.obs, iv.t_epoch_s, init, vel if project else None, iv.altitude_m)
+        fix = solve_fix(
+            iv.obs,
+            iv.t_epoch_s,
+            init,
+            vel if project else None,
+            iv.altitude_m if cfg.altitude_aiding else None,
+            los_model=cfg.los_model,
+        )
         fixes.append((fix, vel if vel is not None else np.zeros(3)))
     return fixes
 

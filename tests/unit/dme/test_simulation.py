@@ -5,6 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from service.dme.errors import GeometryError
 from service.dme.simulation import SimConfig, SimRun, run_simulation
 from service.dme.study import Direction, fig9_cell, improvement, pooled_rms, run_many
 from service.errors import InputError
@@ -97,3 +98,19 @@ def test_bad_config_is_rejected(cfg: SimConfig, msg: str) -> None:
 def test_runs_must_be_positive() -> None:
     with pytest.raises(InputError, match="--runs"):
         run_many(SimConfig(), 0)
+
+
+def test_dme_only_3d_fixes_near_the_ground_are_refused_not_wrong() -> None:
+    # Near the ground the aircraft is almost in the plane of the stations (VDOP ~ 40):
+    # the 3-D solution does not settle and says so.
+    with pytest.raises(GeometryError):
+        run_simulation(SimConfig(seed=0, altitude_aiding=False))
+
+
+def test_printed_eq7_form_changes_little_at_dme_distances() -> None:
+    exact = run_simulation(SimConfig(seed=4))
+    paper = run_simulation(SimConfig(seed=4, los_model="paper"))
+    a = exact.method2.rms()["horizontal_m"]
+    b = paper.method2.rms()["horizontal_m"]
+    assert a != b
+    assert abs(a - b) < 0.05 * a

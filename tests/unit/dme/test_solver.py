@@ -145,3 +145,24 @@ def test_noisy_fix_error_follows_relation_12(ring_stations: FloatArray) -> None:
 def test_coast_is_eq_11() -> None:
     out = coast(np.array([1.0, 2.0, 3.0]), np.array([10.0, 0.0, -1.0]), 5.0, 7.5)
     np.testing.assert_allclose(out, [26.0, 2.0, 0.5])
+
+
+def test_3d_fix_vertical_error_follows_vdop(ring_stations: FloatArray) -> None:
+    """Without altitude aiding the vertical error is range sigma x VDOP: large for
+    distant ground stations, which is why the paper takes height from a sensor."""
+    rng = np.random.default_rng(5)
+    truth = geodetic_to_ecef(36.3, 127.2, 9000.0)
+    lat, lon, h = ecef_to_geodetic(truth)
+    errs = []
+    vdop = 0.0
+    for _ in range(300):
+        obs = [
+            RangeObservation(0.0, s, float(np.linalg.norm(s - truth)) + rng.normal(0, 30.0), 30.0)
+            for s in ring_stations
+        ]
+        fix = solve_fix(obs, 0.0, truth, None)
+        vdop = fix.dop.vdop
+        errs.append(ecef_to_enu(fix.pos_ecef_m, float(lat), float(lon), float(h)))
+    vert_rms = float(np.sqrt(np.mean(np.square(errs)[:, 2])))
+    assert vdop > 2.0
+    assert vert_rms == pytest.approx(30.0 * vdop, rel=0.15)
