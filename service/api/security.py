@@ -8,7 +8,8 @@
   else is refused (403). A token sent with the handshake (`?token=` or the Authorization
   header) must be right; `server.protect_streams` makes it mandatory.
 - Request bodies are capped (413) by `BodyLimit`, an ASGI middleware that checks
-  Content-Length and counts streamed bytes, so chunked uploads cannot slip past it.
+  Content-Length and reads and counts a chunked body before the route runs, so a streamed
+  upload cannot slip past it.
 """
 
 from __future__ import annotations
@@ -111,33 +112,30 @@ class BodyLimit:
             if too_big:
                 await _reject(send, 413, f"request body larger than {limit} bytes")
                 return
-        seen = 0
-        started = False
-
-        async def limited_receive() -> Message:
-            nonlocal seen
-            msg = await receive()
-            if msg["type"] == "http.request":
+        if declared is None and scope.get("method") in ("POST", "PUT", "PATCH"):
+            # A streamed (chunked) body is read and counted before the route runs, so a route
+            # that ignores its body still cannot be sent an unbounded one.
+            buffered: list[Message] = []
+            seen = 0
+            while True:
+                msg = await receive()
+                if msg["type"] != "http.request":
+                    buffered.append(msg)
+                    break
                 seen += len(msg.get("body", b""))
                 if seen > limit:
-                    raise _TooLargeError
-            return msg
+                    await _reject(send, 413, f"request body larger than {limit} bytes")
+                    return
+                buffered.append(msg)
+                if not msg.get("more_body", False):
+                    break
 
-        async def tracking_send(msg: Message) -> None:
-            nonlocal started
-            if msg["type"] == "http.response.start":
-                started = True
-            await send(msg)
+            async def replay() -> Message:
+                return buffered.pop(0) if buffered else await receive()
 
-        try:
-            await self.app(scope, limited_receive, tracking_send)
-        except _TooLargeError:
-            if not started:
-                await _reject(send, 413, f"request body larger than {limit} bytes")
-
-
-class _TooLargeError(Exception):
-    pass
+            await self.app(scope, replay, send)
+            return
+        await self.app(scope, receive, send)
 
 
 async def _reject(send: Send, code: int, detail: str) -> None:
