@@ -274,6 +274,14 @@ class Recorder:
     def session_id(self) -> int | None:
         return self._session
 
+    def pragmas(self) -> dict[str, Any]:
+        """journal_mode and synchronous of the writing connection (WAL, 2 = FULL)."""
+        con = self._db()
+        return {
+            "journal_mode": con.execute("PRAGMA journal_mode").fetchone()[0],
+            "synchronous": con.execute("PRAGMA synchronous").fetchone()[0],
+        }
+
     def _db(self) -> sqlite3.Connection:
         if self._con is None:
             raise RuntimeError("Recorder used outside its context manager")

@@ -60,6 +60,8 @@ def _setup(doc: dict[str, Any], session: int) -> tuple[Station, CameraIntrinsics
 
 
 def run(args: argparse.Namespace) -> int:
+    if not Path(args.recordings).is_file():
+        raise InputError(f"recording database not found: {args.recordings}")
     reader = RecordingReader(args.recordings)
     info = reader.session(args.session)
     if info is None:
