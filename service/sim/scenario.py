@@ -43,8 +43,8 @@ class Lighting:
     visibility_m: float = 20000.0
     cloud_cover: float = 0.35
     cloud_drift_px_s: float = 3.0
-    drift_amplitude: float = 0.03
-    drift_period_s: float = 45.0
+    drift_amplitude: float = 0.015
+    drift_period_s: float = 60.0
 
 
 @dataclass(frozen=True, slots=True)
