@@ -48,7 +48,11 @@ def check_report(res: CheckResult, missed: list[str]) -> str:
     if missed:
         lines.append(f"no board in: {', '.join(missed)}")
     verdict = "PASS" if res.passed else "FAIL"
-    lines += [f"overall RMS {res.rms_px:.4f} px over {len(res.views)} views: {verdict}"]
+    lines += [
+        f"focal length from these views / camera file = {res.focal_ratio:.5f} "
+        f"+/- {res.focal_ratio_std:.5f}",
+        f"overall RMS {res.rms_px:.4f} px over {len(res.views)} views: {verdict}",
+    ]
     lines += [f"WARNING: {w}" for w in res.warnings]
     return "\n".join(lines)
 
