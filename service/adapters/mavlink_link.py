@@ -430,6 +430,9 @@ class Uplink:
     def poll(self, now_s: float) -> None:
         """Read everything waiting on every link (bounded), then update the link state."""
         for link in self._links:
+            if isinstance(link.conn, mavutil.mavudp):
+                self._poll_datagrams(link, now_s)
+                continue
             for _ in range(MAX_MESSAGES_PER_POLL):
                 try:
                     msg = link.conn.recv_msg()
@@ -449,6 +452,32 @@ class Uplink:
                     self._cfg.link_timeout_s,
                 )
             self._link_ok = ok
+
+    def _poll_datagrams(self, link: _Link, now_s: float) -> None:
+        """UDP: parse each datagram on its own.
+
+        pymavlink parses UDP as one byte stream, so a torn frame makes it discard bytes of the
+        next datagrams (genuine frames included). A MAVLink frame never spans datagrams, so
+        whatever is left over at the end of one is dropped before the next is parsed.
+        """
+        mav = link.conn.mav
+        for _ in range(MAX_MESSAGES_PER_POLL):
+            try:
+                data = link.conn.recv()
+            except OSError as exc:
+                self._reject(f"socket_error:{type(exc).__name__}")
+                return
+            if not data:
+                return
+            _reset_parser(mav)
+            try:
+                msgs = mav.parse_buffer(bytearray(data)) or []
+            except Exception as exc:  # robust parsing should not raise; never die on input
+                self._reject(f"parse_error:{type(exc).__name__}")
+                continue
+            for msg in msgs:
+                self._handle(link, msg, now_s)
+        _reset_parser(mav)
 
     def _reject(self, reason: str) -> None:
         self._in_bad[reason] = self._in_bad.get(reason, 0) + 1
@@ -609,6 +638,13 @@ class Uplink:
     def mark_estimate_reset(self) -> None:
         """Tell ODOMETRY consumers the estimate jumped (e.g. a new track was acquired)."""
         self._odometry_resets += 1
+
+
+def _reset_parser(mav: Any) -> None:
+    """Empty pymavlink's receive buffer (its attributes as of pymavlink 2.4.50)."""
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = mavutil.mavlink.HEADER_LEN_V1 + 2
 
 
 def _allow_unsigned(mav: Any, msg_id: int) -> bool:

@@ -119,13 +119,11 @@ def test_hostile_frames_never_accepted(tmp_path: Path) -> None:
 
         # the genuine vehicle still gets through after all that (stream not poisoned)
         later = Packer(KEY, ts0 + 2 * 10**6)
-        # (a torn frame may hold the parser for a few frames: send genuine ones one by one)
-        for _ in range(50):
-            pump([later.heartbeat()])
-            if up.status().incoming_accepted.get("HEARTBEAT", 0) > base["HEARTBEAT"]:
-                break
+        # the genuine vehicle still gets through right after all that: the stream was not
+        # poisoned, and a torn datagram does not swallow the next ones
+        pump([later.heartbeat() for _ in range(3)])
         st = up.status()
-        assert st.incoming_accepted.get("HEARTBEAT", 0) > base["HEARTBEAT"], st.incoming_rejected
+        assert st.incoming_accepted.get("HEARTBEAT", 0) == base["HEARTBEAT"] + 3, st
 
         # replays are still refused by a restarted station (receive timestamps persisted)
     with Uplink(cfg, STATION, clock=clock, wall_clock=clock.wall) as up2:
