@@ -122,12 +122,10 @@ def draw_coverage(
         f"{grid.mean():.0%} of {grid.size} cells (green = seen, red = empty)",
         f"white lines: reprojection residuals x{scale:g} (95th percentile {p95:.3f} px)",
     ]
+    cv2.rectangle(img, (0, 0), (pw - 1, 12 + 20 * len(lines)), (0, 0, 0), -1)
     for k, text in enumerate(lines):
-        y = 22 + 20 * k
-        cv2.putText(img, text, (10, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(
-            img, text, (10, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA
-        )
+        org = (10, 22 + 20 * k)
+        cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
     return img
 
 
