@@ -107,6 +107,7 @@ class SimulatedCamera:
         return frame
 
     def __enter__(self) -> Self:
+        _ = self._renderer.prep  # build the scene now, not inside the first read()
         self._open = True
         self._t0 = None
         return self

@@ -82,7 +82,7 @@ class Renderer:
         self.sc = sc
         self.cam: CameraIntrinsics = build_camera(sc)
         self.station: Station = build_station(sc)
-        self.bg: Background = build_background(sc, self.cam, self.station)
+        self._prep: _Prepared | None = None  # the scene, built on the first render()
         self.mesh: Mesh = light_sport_aircraft(sc.wingspan_m, sc.colour_bgr, sc.gear, sc.prop_disc)
         self._t_cam_rwy = camera_from_runway(self.station)
         axes = _rwy_axes_enu(self.station.runway.heading_deg)
@@ -107,19 +107,20 @@ class Renderer:
             )
             for _ in range(sc.birds)
         ]
-        w, h = self.cam.image_size_wh
-        self._pool = [
-            rng.standard_normal((h + NOISE_PAD, w + NOISE_PAD, 3), dtype=np.float32)
-            for _ in range(NOISE_POOL)
-        ]
-        gu = cv2.Sobel(self.bg.static_bgr, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
-        gv = cv2.Sobel(self.bg.static_bgr, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
-        self._grad_u = np.asarray(gu, dtype=np.float32)
-        self._grad_v = np.asarray(gv, dtype=np.float32)
-        self._read_var = np.full((h, w, 3), sc.sensor.read_noise_dn**2, np.float32)
-        self._vig3 = np.ascontiguousarray(np.repeat(self.bg.vignette[..., None], 3, axis=2))
-        rows = np.flatnonzero(np.any(self.bg.cloud_delta_bgr != 0, axis=(1, 2)))
-        self._sky_rows = (int(rows[0]), int(rows[-1]) + 1) if len(rows) else (0, 0)
+        self._pool_seed = int(rng.integers(2**31))
+
+    @property
+    def prep(self) -> _Prepared:
+        """Background, noise pool and per-pixel maps (about 1-3 s to build at 720p)."""
+        if self._prep is None:
+            self._prep = _prepare(
+                self.sc, build_background(self.sc, self.cam, self.station), self._pool_seed
+            )
+        return self._prep
+
+    @property
+    def bg(self) -> Background:
+        return self.prep.bg
 
     @property
     def n_frames(self) -> int:
@@ -191,7 +192,7 @@ class Renderer:
         drift = 1.0 + sc.lighting.drift_amplitude * math.sin(
             2 * math.pi * t_s / sc.lighting.drift_period_s + self._drift_phase
         )
-        scene = np.asarray(cv2.multiply(scene, self._vig3, scale=drift), dtype=np.float32)
+        scene = np.asarray(cv2.multiply(scene, self.prep.vig3, scale=drift), dtype=np.float32)
         self._add_noise(scene, frame)
         # scene >= 0 everywhere (darkest surfaces ~ 20 DN), so |x| rounding == rounding
         return np.asarray(cv2.convertScaleAbs(scene), dtype=np.uint8), truth
@@ -204,14 +205,14 @@ class Renderer:
         four times cheaper than a bilinear warp of the whole frame.
         """
         w = self.cam.image_size_wh[0]
-        scene = np.asarray(cv2.scaleAdd(self._grad_u, -ju, self.bg.static_bgr), np.float32)
-        cv2.scaleAdd(self._grad_v, -jv, scene, dst=scene)
+        scene = np.asarray(cv2.scaleAdd(self.prep.grad_u, -ju, self.bg.static_bgr), np.float32)
+        cv2.scaleAdd(self.prep.grad_v, -jv, scene, dst=scene)
         tex = self.bg.cloud_alpha
         wt = tex.shape[1]
         off = (self.sc.lighting.cloud_drift_px_s * t_s - ju) % wt
         k = int(off)
         f = float(off - k)
-        r0, r1 = self._sky_rows
+        r0, r1 = self.prep.sky_rows
         if r1 > r0:
             a0 = _wrap_cols(tex[r0:r1], k, w)
             a1 = _wrap_cols(tex[r0:r1], (k + 1) % wt, w)
@@ -229,11 +230,11 @@ class Renderer:
         """
         sn = self.sc.sensor
         rng = np.random.default_rng([self.sc.seed, 404, frame])
-        k = int(rng.integers(len(self._pool)))
+        k = int(rng.integers(len(self.prep.pool)))
         dy, dx = (int(v) for v in rng.integers(0, NOISE_PAD, 2))
         h, w = scene.shape[:2]
-        unit = self._pool[k][dy : dy + h, dx : dx + w]
-        var = cv2.scaleAdd(scene, sn.shot_gain_dn, self._read_var)
+        unit = self.prep.pool[k][dy : dy + h, dx : dx + w]
+        var = cv2.scaleAdd(scene, sn.shot_gain_dn, self.prep.read_var)
         sigma = np.asarray(cv2.sqrt(var), dtype=np.float32)
         if rng.random() < 0.5:
             sigma = -sigma
@@ -323,6 +324,42 @@ class Renderer:
         r = np.column_stack([[side, 0.0, 0.0], [0.0, 0.0, -side], [0.0, 1.0, 0.0]])
         mesh = bird(BIRD_SPAN_M, flap, (45.0, 45.0, 50.0))
         self._draw_mesh(scene, mesh, r, pos, jitter)
+
+
+@dataclass(frozen=True, slots=True)
+class _Prepared:
+    """Per-run precomputation. pool: NOISE_POOL x (H+pad, W+pad, 3) unit normals. grad_u,
+    grad_v: (H, W, 3) central-difference gradients of the static scene. read_var, vig3:
+    (H, W, 3). sky_rows: the row span holding sky (where clouds are drawn)."""
+
+    bg: Background
+    pool: list[F32Array]
+    grad_u: F32Array
+    grad_v: F32Array
+    read_var: F32Array
+    vig3: F32Array
+    sky_rows: tuple[int, int]
+
+
+def _prepare(sc: Scenario, bg: Background, seed: int) -> _Prepared:
+    h, w = bg.static_bgr.shape[:2]
+    rng = np.random.default_rng([sc.seed, seed])
+    pool = [
+        rng.standard_normal((h + NOISE_PAD, w + NOISE_PAD, 3), dtype=np.float32)
+        for _ in range(NOISE_POOL)
+    ]
+    gu = cv2.Sobel(bg.static_bgr, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
+    gv = cv2.Sobel(bg.static_bgr, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
+    rows = np.flatnonzero(np.any(bg.cloud_delta_bgr != 0, axis=(1, 2)))
+    return _Prepared(
+        bg=bg,
+        pool=pool,
+        grad_u=np.asarray(gu, dtype=np.float32),
+        grad_v=np.asarray(gv, dtype=np.float32),
+        read_var=np.full((h, w, 3), sc.sensor.read_noise_dn**2, np.float32),
+        vig3=np.ascontiguousarray(np.repeat(bg.vignette[..., None], 3, axis=2)),
+        sky_rows=(int(rows[0]), int(rows[-1]) + 1) if len(rows) else (0, 0),
+    )
 
 
 def _wrap_cols(tex: F32Array, k: int, w: int) -> F32Array:
