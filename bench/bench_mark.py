@@ -9,6 +9,9 @@ from __future__ import annotations
 import math
 import time
 
+import cv2
+import numpy as np
+
 from service.mark.exact import solve_exact
 from service.mark.measure import measure_mark
 from service.mark.render import render_mark
@@ -19,6 +22,7 @@ from service.mark.study import (
     scenario_grid,
     study_cameras,
     summarise,
+    true_span_px,
 )
 
 
@@ -61,6 +65,43 @@ def print_table() -> None:
     )
 
 
+def print_robustness() -> None:
+    """Exact GR on every third view with span >= 20 px, under blur, noise and a left-to-right
+    ground brightness gradient (grey levels across the image)."""
+    cams = study_cameras()
+    rng = np.random.default_rng(0)
+    for blur, noise, gradient in (
+        (0.0, 2.0, 0.0),
+        (1.0, 6.0, 0.0),
+        (1.5, 10.0, 0.0),
+        (1.0, 6.0, 60.0),
+    ):
+        errs: list[float] = []
+        views = missed = 0
+        for sc in scenario_grid(cams):
+            cam = cams[sc.camera_name]
+            span = true_span_px(cam, sc)
+            if sc.seed % 3 or span is None or span < SPAN_GOAL_PX:
+                continue
+            views += 1
+            img = render_mark(cam, sc.scene, sc.attitude).astype(np.float64)
+            if blur > 0.0:
+                img = np.asarray(cv2.GaussianBlur(img, (0, 0), blur), dtype=np.float64)
+            img = img + np.linspace(0.0, gradient, img.shape[1])[None, :]
+            img = img + rng.normal(0.0, noise, img.shape)
+            m = measure_mark(np.clip(img, 0, 255).astype(np.uint8))
+            if m is None:
+                missed += 1
+                continue
+            ex = solve_exact(cam, m.contour_uv, sc.attitude, sc.scene.altitude_m)
+            errs.append(abs(ex.gr_m / sc.scene.gr_m - 1.0) * 100.0)
+        print(
+            f"blur {blur:g} px, noise {noise:g}, gradient {gradient:g}: {views} views, "
+            f"{missed} not found, exact GR error median {np.median(errs):.3f} % "
+            f"max {max(errs):.3f} %"
+        )
+
+
 def print_timing(n: int = 40) -> None:
     cams = study_cameras()
     scenarios = [s for s in scenario_grid(cams) if s.depression_deg == 30.0][:n]
@@ -89,4 +130,6 @@ def print_timing(n: int = 40) -> None:
 
 if __name__ == "__main__":
     print_table()
+    print()
+    print_robustness()
     print_timing()

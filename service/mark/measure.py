@@ -38,6 +38,7 @@ log = logging.getLogger(__name__)
 _find_contours = cast(Callable[[FloatArray, float], list[FloatArray]], skmeasure.find_contours)
 
 MIN_CONTOUR_POINTS = 6
+MIN_RING_PIXELS = 8
 MAX_CANDIDATES = 5
 
 
@@ -156,8 +157,22 @@ def _subpixel_contour(
     stats_row: npt.NDArray[np.int32],
     background: float,
 ) -> tuple[FloatArray, float] | None:
-    """The longest closed iso-contour of one component, in (u, v) pixels, and its level."""
+    """The longest closed iso-contour of one component, in (u, v) pixels, and its contrast.
+
+    The ground level is taken locally, from a 3-px ring of non-blob pixels around the
+    component (falling back to the global level), so a brightness gradient across the view
+    does not shift the iso-contour.
+    """
     x0, y0, bw, bh = (int(v) for v in stats_row[:4])
+    h_img, w_img = gray.shape
+    ring_pad = 3
+    ya, yb = max(y0 - ring_pad, 0), min(y0 + bh + ring_pad, h_img)
+    xa, xb = max(x0 - ring_pad, 0), min(x0 + bw + ring_pad, w_img)
+    lab_big = labels[ya:yb, xa:xb]
+    near_big = cv2.dilate((lab_big == label).astype(np.uint8), np.ones((5, 5), np.uint8))
+    ring = gray[ya:yb, xa:xb][(near_big == 0) & (lab_big == 0)]
+    if ring.size >= MIN_RING_PIXELS:
+        background = float(np.median(ring))
     pad = 2
     roi = np.full((bh + 2 * pad, bw + 2 * pad), background, dtype=np.float64)
     sub = gray[y0 : y0 + bh, x0 : x0 + bw]

@@ -93,7 +93,7 @@ def _pct(value: float, truth: float) -> float:
     return 100.0 * (value - truth) / truth
 
 
-def _true_span_px(cam: CameraIntrinsics, sc: Scenario) -> float | None:
+def true_span_px(cam: CameraIntrinsics, sc: Scenario) -> float | None:
     """Major axis (px) of the projected rim, or None if the rim is not fully in view."""
     try:
         rim = project_rim(cam, sc.scene, sc.attitude, 360)
@@ -109,7 +109,7 @@ def _true_span_px(cam: CameraIntrinsics, sc: Scenario) -> float | None:
 
 def run_scenario(cam: CameraIntrinsics, sc: Scenario) -> StudyRow | None:
     """Render, measure and solve one view; None if the mark is not fully in view."""
-    span = _true_span_px(cam, sc)
+    span = true_span_px(cam, sc)
     if span is None:
         return None
     att, scene = sc.attitude, sc.scene
