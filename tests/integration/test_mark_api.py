@@ -186,8 +186,9 @@ def test_image_without_exact_and_ros_camera(
         ("image", "camera", {"roll_deg": "120"}, "roll_deg: Input should be less than 90"),
         ("image", "camera", {"exact": "maybe"}, "exact: Input should be a valid boolean"),
         ("image", "camera", {"altitude_m": "nan"}, "altitude_m: Input should be"),
+        ("image", "camera", {"camera_tilt_deg": "-91"}, "camera_tilt_deg: Input should be"),
     ],
-    ids=["no-mark", "camera-size", "h-neg", "roll120", "exact-text", "h-nan"],
+    ids=["no-mark", "camera-size", "h-neg", "roll120", "exact-text", "h-nan", "tilt-91"],
 )
 def test_image_bad_input_is_422(
     client: httpx.Client,

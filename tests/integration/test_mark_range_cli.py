@@ -163,8 +163,18 @@ def test_bad_input_in_a_real_process() -> None:
         ("image", "missing", [], "camera file not found"),
         ("image", "camera", ["--yaw", "100"], "yaw must be strictly between"),
         ("image", "camera", ["--altitude", "-1"], "altitude must be > 0"),
+        ("image", "camera", ["--camera-tilt", "95"], "camera tilt must be between -90 and 90"),
     ],
-    ids=["no-mark", "camera-size", "not-image", "no-image-file", "no-camera-file", "yaw", "h"],
+    ids=[
+        "no-mark",
+        "camera-size",
+        "not-image",
+        "no-image-file",
+        "no-camera-file",
+        "yaw",
+        "h",
+        "tilt95",
+    ],
 )
 def test_bad_image_input_exits_2(
     files: dict[str, Path],

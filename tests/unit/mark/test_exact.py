@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
@@ -124,6 +125,27 @@ def test_exact_gr_within_1pct_wherever_the_mark_spans_20px() -> None:
     by_dep = {s.depression_deg: s for s in summarise(rows)}
     assert by_dep[80.0].paper_gr_err_pct[0] > 100.0
     assert by_dep[15.0].paper_gr_err_pct[0] < 10.0
+
+
+@pytest.mark.parametrize(
+    ("blur_px", "noise", "gradient"),
+    [(1.0, 6.0, 0.0), (1.0, 6.0, 40.0)],
+    ids=["blur1-noise6", "blur1-noise6-gradient40"],
+)
+def test_exact_survives_blur_noise_and_a_gradient(
+    blur_px: float, noise: float, gradient: float
+) -> None:
+    rng = np.random.default_rng(11)
+    for dep, h in ((5.0, 20.0), (30.0, 100.0), (60.0, 150.0)):
+        att = Attitude(3 * DEG, -6 * DEG, 4 * DEG, (dep + 3) * DEG)
+        scene = MarkScene(h / math.tan(dep * DEG), 6 * DEG, h)
+        img = render_mark(CAM, scene, att).astype(np.float64)
+        img = cv2.GaussianBlur(img, (0, 0), blur_px) + np.linspace(0, gradient, 640)[None, :]
+        img = np.clip(img + rng.normal(0, noise, img.shape), 0, 255).astype(np.uint8)
+        m = measure_mark(img)
+        assert m is not None, (dep, h)
+        ex = solve_exact(CAM, m.contour_uv, att, h)
+        assert ex.gr_m == pytest.approx(scene.gr_m, rel=0.01), (dep, h)
 
 
 @settings(max_examples=40, deadline=None)
