@@ -36,6 +36,7 @@ def speed(name: str, frames: int) -> None:
     sc = make_scenario(name, seed=1)
     t0 = time.perf_counter()
     r = Renderer(sc)
+    _ = r.prep  # the per-run scene (background, noise pool) is built lazily
     setup_s = time.perf_counter() - t0
     n = r.n_frames
     idx = [round(i * (n - 1) / max(1, frames - 1)) for i in range(frames)]
