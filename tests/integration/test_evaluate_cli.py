@@ -23,8 +23,8 @@ SCALE = 1.01  # the fabricated track reads 1 % long
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("eval") / "sim"
-    # 2 frames per second over the whole approach keeps the render short
-    sc = make_scenario("approach", seed=4, fps=2.0)
+    # 1 frame per second over the whole approach keeps the render short
+    sc = make_scenario("approach", seed=4, fps=1.0)
     simulate_to_dir(sc, out)
     return out
 
