@@ -11,11 +11,15 @@ from __future__ import annotations
 import os
 import subprocess
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from service.adapters.live import LiveSource
+from service.adapters.sources import open_source
+from service.errors import SourceError
 from tests.e2e.station_server import free_port
 
 LISTEN_STATE = "0A"
@@ -109,3 +113,83 @@ class CameraServer:
             self.proc.kill()
             self.proc.wait(10)
         self.proc = None
+
+
+@dataclass(frozen=True)
+class CycleStats:
+    """Figures of a kill/restore run (seconds, KiB)."""
+
+    cycles: int
+    recoveries_s: list[float]
+    longest_read_s: float
+    rss_kib: list[int]
+    opens: int
+    open_failures: int
+    abandoned_reads: int
+
+    def summary(self) -> str:
+        r = np.array(self.recoveries_s)
+        return (
+            f"{self.cycles} kills: recovery after restart p50 {np.median(r):.2f} s, "
+            f"p99 {np.percentile(r, 99):.2f} s, max {r.max():.2f} s; longest read "
+            f"{self.longest_read_s * 1e3:.0f} ms; RSS after cycle 1 {self.rss_kib[0]} KiB, "
+            f"after cycle {self.cycles} {self.rss_kib[-1]} KiB "
+            f"({self.rss_kib[-1] - self.rss_kib[0]:+d} KiB); opens {self.opens}, "
+            f"open failures {self.open_failures}, abandoned reads {self.abandoned_reads}"
+        )
+
+
+def kill_restore_cycles(clip: Path, cycles: int, seed: int = 11) -> CycleStats:
+    """Serve clip as a network camera, read it through LiveSource, kill/restore it `cycles`
+    times (dead 0.35-0.7 s each time); time every read and every recovery."""
+    cam = CameraServer(clip)
+    rng = np.random.default_rng(seed)
+    recoveries: list[float] = []
+    rss: list[int] = []
+    longest = 0.0
+    src = LiveSource(
+        lambda: open_source(cam.url),
+        name="ipcam",
+        read_deadline_s=0.25,
+        retry_initial_s=0.05,
+        retry_max_s=0.4,
+        hang_s=1.0,
+        stale_after_s=0.3,
+    )
+
+    def timed_read() -> bool:
+        nonlocal longest
+        t0 = time.monotonic()
+        try:
+            ok = src.read() is not None
+        except SourceError:
+            ok = False
+        longest = max(longest, time.monotonic() - t0)
+        return ok
+
+    cam.start()
+    try:
+        with src:
+            end = time.monotonic() + 20
+            while not timed_read():
+                if time.monotonic() > end:
+                    raise RuntimeError("no first frame from the camera")
+            for cycle in range(cycles):
+                for _ in range(5):
+                    timed_read()
+                cam.kill()
+                dead_until = time.monotonic() + float(rng.uniform(0.35, 0.7))
+                while time.monotonic() < dead_until:
+                    timed_read()
+                if src.health().healthy:
+                    raise RuntimeError(f"cycle {cycle}: still healthy with the camera dead")
+                t_listen = cam.start()
+                while not timed_read():
+                    if time.monotonic() - t_listen > 10:
+                        raise RuntimeError(f"cycle {cycle}: no recovery within 10 s")
+                recoveries.append(time.monotonic() - t_listen)
+                rss.append(rss_kib())
+            h = src.health()
+    finally:
+        cam.kill()
+    return CycleStats(cycles, recoveries, longest, rss, h.opens, h.open_failures, h.abandoned_reads)
