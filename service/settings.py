@@ -337,7 +337,8 @@ def load_settings(
         try:
             loaded = yaml.safe_load(p.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-            raise ConfigError(f"config file {p} is not readable YAML: {exc}") from exc
+            why = " ".join(str(exc).split())
+            raise ConfigError(f"config file {p} is not readable YAML: {why}") from exc
         if loaded is None:
             loaded = {}
         if not isinstance(loaded, dict):
