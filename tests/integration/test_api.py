@@ -22,6 +22,13 @@ import pytest
 import websockets
 from prometheus_client.parser import text_string_to_metric_families
 
+from service.api.context import vehicle_gps
+from service.api.view import track_view
+from service.guidance.compute import guidance_from_track
+from service.guidance.link_status import UplinkStatus, VehiclePosition
+from service.runtime import Snapshot
+from service.settings import default_station
+from service.tracking.output import TrackOutput, TrackStatus
 from tests.e2e.station_server import TOKEN, Station, make_settings, running_station, wait_until
 
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
@@ -309,3 +316,72 @@ def test_replay_of_a_recorded_session(station: Station, tmp_path: Path) -> None:
     rows = list(csv.DictReader(io.StringIO(out.read_text())))
     assert len(rows) == sessions[0]["frames"]
     assert "replayed session" in p.stdout
+
+
+# -- the pure views behind /api/track (no server needed) --------------------------------------
+
+
+def _snapshot(
+    out: TrackOutput | None, *, integrity_ok: bool = True, stalled: bool = False
+) -> Snapshot:
+    g = None if out is None else guidance_from_track(out, default_station())
+    return Snapshot(1, None, out, g, integrity_ok, stalled, 0.0, None, None)
+
+
+def _confirmed(t_s: float) -> TrackOutput:
+    return TrackOutput(
+        seq=3,
+        t_s=t_s,
+        valid=True,
+        status=TrackStatus.CONFIRMED,
+        pos_cam_m=np.array([2.0, -5.0, 800.0]),
+        vel_cam_mps=np.array([0.0, 0.2, -40.0]),
+        cov_cam_m2=np.diag([0.1, 0.1, 4.0]),
+        protection_level_m=12.0,
+    )
+
+
+@pytest.mark.parametrize(
+    ("snap_kw", "now_s", "reason"),
+    [
+        ({"out": None}, 1.0, "no frame processed yet"),
+        ({"out": "ok", "stalled": True}, 10.2, "camera: no frames"),
+        ({"out": "ok"}, 11.0, "old"),
+        ({"out": "ok", "integrity_ok": False}, 10.1, "integrity"),
+        ({"out": "ok"}, 10.1, None),
+    ],
+    ids=["nothing", "stalled", "stale", "integrity", "valid"],
+)
+def test_track_view_validity_rules(
+    snap_kw: dict[str, Any], now_s: float, reason: str | None
+) -> None:
+    out = _confirmed(10.0) if snap_kw.pop("out") == "ok" else None
+    snap = _snapshot(out, **snap_kw)
+    t = track_view(snap, default_station(), now_s=now_s, alert_limit_m=40.0, stale_after_s=0.5)
+    assert t.valid is (reason is None)
+    assert (t.invalid_reason is None) if reason is None else (reason in (t.invalid_reason or ""))
+
+
+def test_vehicle_gps_comes_from_the_uplink_downlink() -> None:
+    pos = VehiclePosition("GLOBAL_POSITION_INT", 35.1, 128.9, 120.0, t_s=99.0)
+    status = UplinkStatus(
+        armed=False,
+        sending=False,
+        gate_verdict="disarmed",
+        link_ok=True,
+        signing=True,
+        vehicle_heartbeat_age_s=0.1,
+        unsigned_heartbeat_age_s=None,
+        vehicle_system_status=4,
+        link_losses=0,
+        vehicle_global_position=pos,
+    )
+    g = vehicle_gps(status, geoid_separation_m=26.0, now_s=100.0)
+    assert g is not None and (g.lat_deg, g.alt_m, g.alt_ellipsoid_m) == (35.1, 120.0, 146.0)
+    assert vehicle_gps(status, 26.0, now_s=110.0) is None  # stale telemetry is not shown
+    assert vehicle_gps(None, 26.0, 0.0) is None
+    snap = _snapshot(_confirmed(10.0))
+    t = track_view(
+        snap, default_station(), now_s=10.1, alert_limit_m=40.0, stale_after_s=0.5, vehicle_gps=g
+    )
+    assert t.vehicle_gps == g and t.vehicle_gps_difference_m is not None
