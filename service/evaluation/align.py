@@ -10,10 +10,13 @@
 
 Clock-offset estimate: for a trial offset d, compare each valid track position p_i with the
 interpolated GPS position g_i(d). A wingspan-range error is mostly a scale error, so a common
-scale s is fitted in closed form, s = sum(w g.p) / sum(w g.g) with w = 1 / |g|^2, and the cost
-is the trimmed mean (best 80 %) of |p - s g|^2 / |g|^2. A coarse grid over every offset that
-overlaps at least half of the track is refined on a fine grid and by a parabola through the
-three best points.
+scale s is fitted in closed form, s = sum(w g.p) / sum(w g.g) with w = 1 / |g|^2, clipped to
+SCALE_BOUNDS (0.8..1.25) and refitted on the inliers, and the cost is the mean of the
+truncated quadratic min(|p - s g|^2 / |g|^2, 0.1^2), so wild points (a tracker locked on
+something else) cost a constant instead of pulling the estimate. A coarse grid over every
+offset that overlaps at least half of the track is refined on a fine grid and by a parabola
+through the three best points. With few valid points over a short range span, offset and
+scale trade off (30 m/s x 1 s = 30 m of range): give --clock-offset when it is known.
 """
 
 from __future__ import annotations
@@ -34,9 +37,12 @@ from service.geometry.pinhole import project_points
 FloatArray = npt.NDArray[np.float64]
 
 MIN_OVERLAP = 0.5
-TRIM_KEEP = 0.8
+OUTLIER_REL = 0.1  # residuals above 10 % of range count as wild (truncated cost)
 COARSE_STEP_S = 0.25
 FINE_STEP_S = 0.01
+# a wingspan range is off by a scale of at most this much (heading error, wrong span); a
+# free scale would let a wrong offset fit a shrunken copy of the path
+SCALE_BOUNDS = (0.8, 1.25)
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,10 +138,18 @@ def _offset_cost(
         return math.inf, math.nan, int(ok.sum())
     g, pp = g[ok], p[ok]
     w = 1.0 / np.maximum(np.sum(g * g, axis=1), 1e-6)
-    s = float(np.sum(w * np.sum(g * pp, axis=1)) / np.sum(w * np.sum(g * g, axis=1)))
-    r = np.sum((pp - s * g) ** 2, axis=1) * w
-    keep = max(3, int(TRIM_KEEP * len(r)))
-    return float(np.mean(np.partition(r, keep - 1)[:keep])), s, len(r)
+    inl = np.ones(len(g), bool)
+    for _ in range(3):  # scale from the inliers, then re-select them
+        gi, pi, wi = g[inl], pp[inl], w[inl]
+        s = float(np.sum(wi * np.sum(gi * pi, axis=1)) / np.sum(wi * np.sum(gi * gi, axis=1)))
+        s = min(max(s, SCALE_BOUNDS[0]), SCALE_BOUNDS[1])
+        e2 = np.sum((pp - s * g) ** 2, axis=1) * w  # squared relative residual
+        new = e2 < OUTLIER_REL**2
+        if new.sum() < 3 or np.array_equal(new, inl):
+            break
+        inl = new
+    # truncated quadratic: a wild point costs at most OUTLIER_REL^2
+    return float(np.mean(np.minimum(e2, OUTLIER_REL**2))), s, len(e2)
 
 
 def estimate_clock_offset(

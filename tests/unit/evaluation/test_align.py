@@ -124,6 +124,21 @@ def test_clock_offset_is_recovered(scale: float, noise_rel: float, gps_noise: fl
     assert est.range_scale == pytest.approx(scale, abs=0.005)
 
 
+def test_clock_offset_survives_wild_points() -> None:
+    """A quarter of the valid points locked on something else (30 % range errors)."""
+    st = _station()
+    gps = _gps(st, noise_m=1.5)
+    t_img = np.arange(0.0, 90.0, 1 / 10.0)
+    tr = _track(t_img, noise_rel=0.01)
+    rng = np.random.default_rng(4)
+    wild = rng.random(len(t_img)) < 0.25
+    pos = tr.pos_m.copy()
+    pos[wild] *= rng.choice([0.7, 1.3], size=(int(wild.sum()), 1))
+    tr = Track(tr.frame, tr.t_s, tr.valid, pos, np.linalg.norm(pos, axis=1))
+    est = estimate_clock_offset(tr, gps.t_s, gps_in_camera(gps, st))
+    assert est.clock_offset_s == pytest.approx(OFFSET_S, abs=0.1)
+
+
 def test_clock_offset_needs_enough_points() -> None:
     st = _station()
     gps = _gps(st)
