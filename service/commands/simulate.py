@@ -37,23 +37,39 @@ def register(subparsers: Any) -> None:
         default=None,
         help="heading error / crab angle (crab scenario default 10)",
     )
+    p.add_argument("--bank-deg", type=float, default=None, help="constant bank angle")
+    p.add_argument("--pitch-deg", type=float, default=None, help="pitch attitude (default 1)")
+    p.add_argument(
+        "--colour",
+        type=_colour,
+        default=None,
+        metavar="B,G,R",
+        help="aircraft colour, three numbers 0..255 (default 225,225,228)",
+    )
     p.add_argument("--start-range-m", type=float, default=None, help="range at the start")
     p.add_argument("--end-range-m", type=float, default=None, help="range at the end")
     p.set_defaults(func=run)
 
 
+def _colour(text: str) -> tuple[float, float, float]:
+    try:
+        parts = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        parts = ()
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected B,G,R (three numbers), got {text!r}")
+    return parts[0], parts[1], parts[2]
+
+
 def run(args: argparse.Namespace) -> int:
     overrides: dict[str, Any] = {}
-    for arg, field in (
-        ("fps", "fps"),
-        ("wingspan_m", "wingspan_m"),
-        ("crab_deg", "crab_deg"),
-        ("start_range_m", "start_range_m"),
-        ("end_range_m", "end_range_m"),
-    ):
-        value = getattr(args, arg)
+    for field in ("fps", "wingspan_m", "crab_deg", "bank_deg", "pitch_deg", "start_range_m",
+                  "end_range_m"):  # fmt: skip
+        value = getattr(args, field)
         if value is not None:
             overrides[field] = value
+    if args.colour is not None:
+        overrides["colour_bgr"] = args.colour
     if args.frames is not None and args.frames < 1:
         raise InputError(f"--frames must be >= 1, got {args.frames}")
     sc = make_scenario(args.scenario, seed=args.seed, **overrides)

@@ -94,6 +94,7 @@ class Scenario:
     climb_deg: float = 7.0
     crab_deg: float = 0.0
     pitch_deg: float = 1.0
+    bank_deg: float = 0.0
     bank_amplitude_deg: float = 2.0
     lateral_wander_m: float = 3.0
     vertical_wander_m: float = 1.5
@@ -186,6 +187,10 @@ def _validate(sc: Scenario) -> None:
         raise InputError("an approach needs start_range_m > end_range_m + 50")
     if sc.kind not in ("approach", "departure"):
         raise InputError(f"kind must be approach or departure, got {sc.kind!r}")
+    if abs(sc.bank_deg) > 60:
+        raise InputError(f"bank must be within +-60 deg, got {sc.bank_deg}")
+    if not all(0 <= c <= 255 for c in sc.colour_bgr) or len(sc.colour_bgr) != 3:
+        raise InputError(f"colour must be three numbers 0..255 (B,G,R), got {sc.colour_bgr}")
     if abs(sc.crab_deg) > 45:
         raise InputError(f"crab angle must be within +-45 deg, got {sc.crab_deg}")
 
@@ -275,7 +280,7 @@ def state_at(sc: Scenario, t_s: float) -> AircraftState:
     # heading from the runway axis (landing direction) plus crab; y is to the left
     track_deg = sc.runway_heading_deg - math.degrees(math.atan2(vel[1], vx))
     heading = (track_deg + sc.crab_deg) % 360.0
-    bank = _wander(sc, 3, t_s, sc.bank_amplitude_deg, (5.0, 3.1, 7.7))
+    bank = sc.bank_deg + _wander(sc, 3, t_s, sc.bank_amplitude_deg, (5.0, 3.1, 7.7))
     pitch = sc.pitch_deg + _wander(sc, 4, t_s, 0.5, (4.3, 6.1))
     _ = x1
     return AircraftState(t_s, np.array([x, y, z]), vel, heading, pitch, bank)

@@ -188,3 +188,62 @@ def test_out_dir_that_is_a_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFi
 def test_bad_frames_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["simulate", "approach", "--out", str(tmp_path / "r"), "--frames", "0"]) == 2
     assert "--frames must be >= 1" in capsys.readouterr().err
+
+
+def test_attitude_and_colour_options(tmp_path: Path) -> None:
+    out = tmp_path / "opts"
+    assert (
+        main(
+            [
+                "simulate",
+                "crab",
+                "--out",
+                str(out),
+                "--frames",
+                "1",
+                "--crab-deg",
+                "20",
+                "--bank-deg",
+                "30",
+                "--colour",
+                "40,40,200",
+                "--wingspan-m",
+                "10",
+            ]
+        )
+        == 0
+    )
+    sc = json.loads((out / "scenario.json").read_text(encoding="utf-8"))["scenario"]
+    assert sc["crab_deg"] == 20 and sc["bank_deg"] == 30 and sc["wingspan_m"] == 10
+    assert sc["colour_bgr"] == [40, 40, 200]
+    row = _truth(out / "truth.csv")[0]
+    assert abs(float(row["bank_deg"]) - 30.0) < 5.0
+    assert abs(float(row["yaw_rel_los_deg"])) > 14.0
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--crab-deg", "60"], "crab angle must be within +-45 deg"),
+        (["--wingspan-m", "-2"], "wingspan must be a positive number"),
+        (["--colour", "1,2"], "expected B,G,R"),
+        (["--colour", "0,0,300"], "colour must be three numbers 0..255"),
+    ],
+    ids=["crab", "wingspan", "colour-count", "colour-range"],
+)
+def test_bad_options_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str
+) -> None:
+    assert (
+        _exit_code(["simulate", "approach", "--out", str(tmp_path / "x"), "--frames", "1", *args])
+        == 2
+    )
+    assert message in capsys.readouterr().err
+
+
+def _exit_code(argv: list[str]) -> int:
+    """main()'s return code, or argparse's exit code for a usage error."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
