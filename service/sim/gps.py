@@ -25,7 +25,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from calibration.station import Station, enu_to_geodetic
 from service.sim.scenario import Scenario, state_at
-from service.sim.site import _rwy_axes_enu
+from service.sim.site import runway_axes_enu
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -65,7 +65,7 @@ def simulate_gps(sc: Scenario, station: Station, duration_s: float) -> GpsLog:
     t0 = max(0.0, sc.gps_clock_offset_s - GPS_MARGIN_S) + phase
     t_rx = np.arange(t0, sc.gps_clock_offset_s + duration_s + GPS_MARGIN_S, dt)
     t_cam = t_rx - sc.gps_clock_offset_s
-    axes = _rwy_axes_enu(station.runway.heading_deg)
+    axes = runway_axes_enu(station.runway.heading_deg)
     states = [state_at(sc, float(t)) for t in t_cam]
     pos_enu = np.array([s.pos_rwy_m for s in states]) @ axes
     vel_enu = np.array([s.vel_rwy_mps for s in states]) @ axes

@@ -2,13 +2,15 @@
 
 Per frame (all in float32 grey levels):
 1. scene = static background + drifting clouds (periodic texture, sub-pixel shift);
-2. sub-pixel camera jitter (bilinear warp of the scene; the same shift moves the aircraft);
+2. sub-pixel camera jitter (first-order shift of the scene, S - j . grad S; the same shift
+   moves the aircraft's vertices exactly);
 3. the aircraft (and birds) rasterized only in their bounding region, supersampled S x S
    with exact sample-centre coverage (service.sim.raster), box-averaged, blurred by the PSF
    and composited with premultiplied alpha; vertices go through
    service.geometry.pinhole.project_points so the lens distortion is the tracker's model;
 4. vignetting times a slow illumination drift;
-5. sensor noise: read noise plus shot noise (variance proportional to signal);
+5. sensor noise: read noise plus shot noise (variance proportional to signal), unit normals
+   from a seeded pool at a random offset per frame;
 6. quantisation to uint8 BGR. Codec compression happens in the video writer.
 """
 
@@ -28,7 +30,7 @@ from service.sim.aircraft import Mesh, bird, light_sport_aircraft
 from service.sim.background import Background, build_background
 from service.sim.raster import box_downsample, rasterize
 from service.sim.scenario import AircraftState, Scenario, state_at
-from service.sim.site import _rwy_axes_enu, build_camera, build_station, camera_from_runway
+from service.sim.site import build_camera, build_station, camera_from_runway, runway_axes_enu
 
 FloatArray = npt.NDArray[np.float64]
 U8Array = npt.NDArray[np.uint8]
@@ -85,7 +87,7 @@ class Renderer:
         self._prep: _Prepared | None = None  # the scene, built on the first render()
         self.mesh: Mesh = light_sport_aircraft(sc.wingspan_m, sc.colour_bgr, sc.gear, sc.prop_disc)
         self._t_cam_rwy = camera_from_runway(self.station)
-        axes = _rwy_axes_enu(self.station.runway.heading_deg)
+        axes = runway_axes_enu(self.station.runway.heading_deg)
         # camera <- ENU at the threshold (exact: via the rigid runway transform)
         self._r_cam_enu = self._t_cam_rwy.rot @ axes
         lt = sc.lighting
@@ -368,7 +370,3 @@ def _wrap_cols(tex: F32Array, k: int, w: int) -> F32Array:
     if k + w <= wt:
         return tex[:, k : k + w]
     return np.concatenate([tex[:, k:], tex[:, : k + w - wt]], axis=1)
-
-
-def make_renderer(sc: Scenario) -> Renderer:
-    return Renderer(sc)

@@ -61,7 +61,7 @@ def _runway(sc: Scenario) -> Runway:
     )
 
 
-def _rwy_axes_enu(heading_deg: float) -> FloatArray:
+def runway_axes_enu(heading_deg: float) -> FloatArray:
     """Rows: runway x (landing direction), y (left), z (up) in ENU."""
     hd = math.radians(heading_deg)
     x = np.array([math.sin(hd), math.cos(hd), 0.0])
@@ -72,7 +72,7 @@ def _rwy_axes_enu(heading_deg: float) -> FloatArray:
 def build_station(sc: Scenario) -> Station:
     """Camera at sc.cam_rwy_m, aimed at the middle of the directions the path is seen in."""
     runway = _runway(sc)
-    cam_enu_thr = np.asarray(sc.cam_rwy_m) @ _rwy_axes_enu(runway.heading_deg)
+    cam_enu_thr = np.asarray(sc.cam_rwy_m) @ runway_axes_enu(runway.heading_deg)
     cam_lla = enu_to_geodetic(runway.threshold, cam_enu_thr)
     cam_pos = GeodeticPoint(
         lat_deg=float(cam_lla[0]), lon_deg=float(cam_lla[1]), height_m=float(cam_lla[2])
@@ -82,7 +82,7 @@ def build_station(sc: Scenario) -> Station:
     pts_rwy = np.array([state_at(sc, float(t)).pos_rwy_m for t in ts])
     if sc.kind == "departure":  # aim at the climb-out, not at the pass beside the camera
         pts_rwy = pts_rwy[pts_rwy[:, 0] > sc.cam_rwy_m[0] + 150.0]
-    lla = enu_to_geodetic(runway.threshold, pts_rwy @ _rwy_axes_enu(runway.heading_deg))
+    lla = enu_to_geodetic(runway.threshold, pts_rwy @ runway_axes_enu(runway.heading_deg))
     d = geodetic_to_enu(cam_pos, lla)
     mean_dir = d[len(d) // 2] / np.linalg.norm(d[len(d) // 2])
     az0 = math.degrees(math.atan2(mean_dir[0], mean_dir[1]))
@@ -108,8 +108,3 @@ def camera_from_runway(station: Station) -> RigidTransform:
     rot = ((cam[1:] - cam[0]) / 1000.0).T
     u, _, vt = np.linalg.svd(rot)
     return RigidTransform(rot=u @ vt, trans=cam[0])
-
-
-def enu_axes_in_camera(station: Station) -> FloatArray:
-    """(3, 3) rows: ENU east, north, up expressed in the camera frame."""
-    return np.asarray(station.camera_pose.r_enu_cam, dtype=np.float64)

@@ -8,7 +8,7 @@ import pytest
 from calibration.station import geodetic_to_enu
 from service.sim.gps import simulate_gps
 from service.sim.scenario import make_scenario, state_at
-from service.sim.site import _rwy_axes_enu, build_station
+from service.sim.site import build_station, runway_axes_enu
 
 
 def test_rate_offset_and_error_level() -> None:
@@ -20,7 +20,7 @@ def test_rate_offset_and_error_level() -> None:
     # positions minus the truth at camera time t_rx - offset = the error that was added
     truth_enu = np.array(
         [state_at(sc, t - sc.gps_clock_offset_s).pos_rwy_m for t in log.t_rx_s]
-    ) @ _rwy_axes_enu(st.runway.heading_deg)
+    ) @ runway_axes_enu(st.runway.heading_deg)
     err = geodetic_to_enu(st.runway.threshold, log.lla) - truth_enu
     assert err == pytest.approx(log.err_enu_m, abs=1e-3)
     h_rms = float(np.sqrt(np.mean(np.sum(err[:, :2] ** 2, axis=1))))
