@@ -25,6 +25,7 @@ UInt8Array = npt.NDArray[np.uint8]
 GRID_COLS = 6
 GRID_ROWS = 4
 MIN_COVERAGE = 0.7  # below this fraction of cells, warn
+MIN_RADIAL_REACH = 0.85  # seen corners should reach this fraction of the half-diagonal
 MIN_PICTURE_WIDTH_PX = 960
 _CORNER_CELLS = {"top-left": (0, 0), "top-right": (0, -1), "bottom-left": (-1, 0)}
 _CORNER_CELLS["bottom-right"] = (-1, -1)
@@ -67,6 +68,27 @@ def coverage_warnings(grid: BoolArray) -> list[str]:
     return out
 
 
+def radial_reach(points_uv: Sequence[FloatArray], size_wh: tuple[int, int]) -> float:
+    """Largest distance of a seen corner from the image centre / the half-diagonal (0..1)."""
+    w, h = size_wh
+    centre = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
+    pts = [p for p in points_uv if len(p)]
+    if not pts:
+        return 0.0
+    r = np.linalg.norm(np.concatenate(pts) - centre, axis=1)
+    return float(r.max() / np.hypot(w / 2.0, h / 2.0))
+
+
+def reach_warnings(reach: float) -> list[str]:
+    if reach >= MIN_RADIAL_REACH:
+        return []
+    return [
+        f"corners seen out to only {reach:.0%} of the image half-diagonal (want >= "
+        f"{MIN_RADIAL_REACH:.0%}): radial distortion beyond is extrapolated; show the board "
+        "right into the image corners"
+    ]
+
+
 def _nice_scale(residual_px: float, target_px: float) -> float:
     """A 1-2-5 magnification that draws a residual of `residual_px` about `target_px` long."""
     if residual_px <= 0:
@@ -85,7 +107,8 @@ def draw_coverage(
     residuals_uv: Sequence[FloatArray],
     title: str,
 ) -> UInt8Array:
-    """(H', W', 3) BGR picture: covered cells, corners by view, residual vectors magnified."""
+    """(H', W', 3) BGR picture: covered cells, corners by view, residual vectors magnified;
+    a text banner below the image area. Drawn >= MIN_PICTURE_WIDTH_PX wide."""
     w, h = size_wh
     zoom = max(1.0, MIN_PICTURE_WIDTH_PX / w)
     pw, ph = round(w * zoom), round(h * zoom)
@@ -122,11 +145,13 @@ def draw_coverage(
         f"{grid.mean():.0%} of {grid.size} cells (green = seen, red = empty)",
         f"white lines: reprojection residuals x{scale:g} (95th percentile {p95:.3f} px)",
     ]
-    cv2.rectangle(img, (0, 0), (pw - 1, 12 + 20 * len(lines)), (0, 0, 0), -1)
+    banner = np.zeros((12 + 20 * len(lines), pw, 3), dtype=np.uint8)
     for k, text in enumerate(lines):
         org = (10, 22 + 20 * k)
-        cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
-    return img
+        cv2.putText(
+            banner, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA
+        )
+    return np.vstack([img, banner])
 
 
 def write_coverage_png(path: Path, picture: UInt8Array) -> None:

@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from calibration.board import BoardSpec
 from calibration.camera_file import CameraIntrinsics
-from calibration.coverage import coverage_warnings, covered_cells
+from calibration.coverage import coverage_warnings, covered_cells, radial_reach, reach_warnings
 from calibration.detect import BoardView
 from calibration.errors import CalibrationError
 from calibration.fov import FieldOfView, board_distance_for_fill_m, fov_from_focal
@@ -153,8 +153,9 @@ def calibrate_intrinsics(
         focal_fixed=fix_hfov_deg is not None,
     )
     warnings += coverage_warnings(grid)
+    warnings += reach_warnings(radial_reach([v.corners_uv for v in views], (w, h)))
     for text in warnings:
-        log.warning(text)
+        log.info("warning: %s", text)
     return IntrinsicsResult(
         camera,
         fov,

@@ -253,7 +253,7 @@ def solve_camera_pose(
     if rms > 2.0:
         warnings.append(f"pose RMS {rms:.2f} px > 2 px: check the survey and the pixel picks")
     for text in warnings:
-        log.warning(text)
+        log.info("warning: %s", text)
     return PoseResult(pose, tuple(residuals), rms, tuple(warnings))
 
 

@@ -18,6 +18,7 @@ from PIL import Image  # matplotlib's dependency; reads the PNG's physical resol
 
 from calibration.board import parse_board_spec
 from calibration.camera_file import load_camera, save_opencv_camera
+from calibration.detect import BoardDetector
 from calibration.station import geodetic_to_enu, load_station
 from service.cli import main
 from tests.unit.calibration import synth
@@ -186,8 +187,18 @@ def test_board_png_and_pdf_have_exact_sizes(tmp_path: Path) -> None:
     square_px = np.diff(edges)
     assert np.allclose(square_px, 30.0 / 25.4 * 200, atol=1.0)  # 30 mm squares at 200 dpi
     assert Image.open(png).info["dpi"][0] == pytest.approx(200, abs=0.01)
+    # The printed ChArUco page is found by the detector with all its corners.
+    cpng = tmp_path / "charuco.png"
+    assert main(["calibrate", "board", "--board", CHARUCO, "--dpi", "150", "--out", str(cpng)]) == 0
+    page = cv2.imread(str(cpng), cv2.IMREAD_GRAYSCALE)
+    assert page is not None
+    view = BoardDetector(parse_board_spec(CHARUCO)).detect(np.asarray(page, dtype=np.uint8))
+    assert view is not None and len(view.ids) == 24
+    spacing = np.linalg.norm(view.corners_uv[view.ids == 0] - view.corners_uv[view.ids == 1])
+    assert spacing == pytest.approx(30.0 / 25.4 * 150, abs=0.5)
     pdf = tmp_path / "board.pdf"
-    assert main(["calibrate", "board", "--board", CHARUCO, "--paper", "A4", "--out", str(pdf)]) == 0
+    pdf_args = ["calibrate", "board", "--board", CHARUCO, "--paper", "A4", "--dpi", "100"]
+    assert main([*pdf_args, "--out", str(pdf)]) == 0
     box = re.search(rb"/MediaBox \[\s*0 0 ([0-9.]+) ([0-9.]+)", pdf.read_bytes())
     assert box is not None
     w_mm, h_mm = (float(v) * 25.4 / 72.0 for v in box.groups())

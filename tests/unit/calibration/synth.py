@@ -126,7 +126,7 @@ _RAY_CACHE: dict[bytes, FloatArray] = {}
 
 
 def _ray_grid(cam: TrueCamera, ss: int) -> FloatArray:
-    """(H*ss * W*ss, 3) rays (x, y, 1) of every sample point; cached, it is the slow part."""
+    """(2, H*ss * W*ss) normalised x, y of every sample's ray; cached, it is the slow part."""
     key = cam.k.tobytes() + cam.dist.tobytes() + np.array([*cam.size_wh, ss]).tobytes()
     if key not in _RAY_CACHE:
         w, h = cam.size_wh
@@ -135,7 +135,7 @@ def _ray_grid(cam: TrueCamera, ss: int) -> FloatArray:
         vs = (np.arange(h)[:, None] + offs[None, :]).ravel()
         gu, gv = np.meshgrid(us, vs)  # (h*ss, w*ss)
         xy = undistort_pixels(cam, np.column_stack([gu.ravel(), gv.ravel()]))
-        _RAY_CACHE[key] = np.column_stack([xy, np.ones(len(xy))])
+        _RAY_CACHE[key] = np.ascontiguousarray(xy.T)  # (2, M): x, y of rays (x, y, 1)
     return _RAY_CACHE[key]
 
 
@@ -144,7 +144,7 @@ class Renderer:
 
     def __init__(self, cam: TrueCamera, spec: BoardSpec, ss: int = 3) -> None:
         self.cam, self.spec, self.ss = cam, spec, ss
-        self._rays = _ray_grid(cam, ss)  # (h*ss*w*ss, 3)
+        self._rays = _ray_grid(cam, ss)  # (2, h*ss*w*ss)
         self._shape = (cam.size_wh[1] * ss, cam.size_wh[0] * ss)
         tex = render_board(spec, TEXTURE_PX_PER_MM, TEXTURE_MARGIN_MM).astype(np.float32)
         self._texture = 35.0 + tex * (205.0 / 255.0)  # print contrast, not pure black/white
@@ -156,11 +156,16 @@ class Renderer:
     ) -> UInt8Array:
         # Homography board (X, Y, 1) -> ray; its inverse takes each ray to the board plane.
         hmat = np.column_stack([pose.r[:, 0], pose.r[:, 1], pose.t])
-        b = self._rays @ np.linalg.inv(hmat).T
+        hinv = np.linalg.inv(hmat)
+        x, y = self._rays[0], self._rays[1]
+        # Written out instead of a (M, 3) @ (3, 3) product, which is ~10x slower here.
+        b0 = hinv[0, 0] * x + hinv[0, 1] * y + hinv[0, 2]
+        b1 = hinv[1, 0] * x + hinv[1, 1] * y + hinv[1, 2]
+        b2 = hinv[2, 0] * x + hinv[2, 1] * y + hinv[2, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            x_mm = b[:, 0] / b[:, 2] * 1000.0
-            y_mm = b[:, 1] / b[:, 2] * 1000.0
-        behind = b[:, 2] <= 0
+            x_mm = b0 / b2 * 1000.0
+            y_mm = b1 / b2 * 1000.0
+        behind = b2 <= 0
         map_x = (x_mm + self._origin_mm) * TEXTURE_PX_PER_MM - 0.5
         map_y = (y_mm + self._origin_mm) * TEXTURE_PX_PER_MM - 0.5
         map_x[behind] = -1e6

@@ -67,7 +67,7 @@ def test_coverage_picture_draws_corners_and_vectors() -> None:
     pts = rng.uniform([0, 0], [300, 480], (80, 2))  # left half only
     res = np.tile([[0.05, 0.0]], (80, 1))
     img = draw_coverage((640, 480), [pts], [res], "title")
-    assert img.shape == (720, 960, 3)  # drawn at >= 960 px wide
+    assert img.shape == (720 + 72, 960, 3)  # >= 960 px wide, 3-line banner below
     empty = img[400, 900]  # right-hand cell, no corners: red tint (BGR)
     seen = img[400, 60 + 4]
     assert empty[2] > empty[1]
