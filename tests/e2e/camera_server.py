@@ -13,6 +13,7 @@ import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -139,10 +140,18 @@ class CycleStats:
         )
 
 
-def kill_restore_cycles(clip: Path, cycles: int, seed: int = 11) -> CycleStats:
-    """Serve clip as a network camera, read it through LiveSource, kill/restore it `cycles`
-    times (dead 0.35-0.7 s each time); time every read and every recovery."""
-    cam = CameraServer(clip)
+class Camera(Protocol):
+    @property
+    def url(self) -> str: ...
+
+    def start(self) -> float: ...
+
+    def kill(self) -> None: ...
+
+
+def kill_restore_cycles(cam: Camera, cycles: int, seed: int = 11) -> CycleStats:
+    """Read a network camera through LiveSource, kill/restore it `cycles` times (dead
+    0.35-0.7 s each time); time every read and every recovery after restart."""
     rng = np.random.default_rng(seed)
     recoveries: list[float] = []
     rss: list[int] = []
