@@ -36,7 +36,12 @@ from service.vision.background import (
     to_gray,
     update_background,
 )
-from service.vision.foreground import difference, foreground_mask, robust_noise_sigma
+from service.vision.foreground import (
+    ForegroundMask,
+    difference,
+    foreground_mask,
+    robust_noise_sigma,
+)
 from service.vision.target import Candidate, Expectation, find_candidates, select_target
 from service.vision.wingtips import measure_wingtips
 
@@ -49,28 +54,40 @@ class ChainConfig:
     bg_update_every: frames between full-frame background refreshes; init_median_px: window
     of the spatial first background; k_sigma / k_sigma_high: low / high thresholds in units
     of the difference noise; min_threshold: floor of the low threshold (grey levels);
+    shake_px: camera shake allowed for at background edges (pixels); highpass_px: box size
+    of the high-pass that removes broad cloud residuals from the mask;
     min_pixels: smallest component; link_px: gap joined between pieces of one aircraft;
     min_range_m / max_range_m: plausible ranges (bound the span in pixels while searching);
     gate_scale / gate_margin_px: gated search window half size = scale * predicted span +
     margin; keep_margin_px: margin of the frozen background box around the target;
-    min_quality: measurements below are not used as fixes; tracker: the track stage.
+    min_quality: measurements below are not used as fixes; reinit_after_s: without a
+    confirmed track for this long, the background is re-initialised; tracker_gate_hits: fixes a
+    track needs before the search is confined to its gate; tracker: the track stage.
     """
 
     wingspan_m: float
-    bg_alpha_per_s: float = 0.3
-    bg_update_every: int = 8
+    bg_alpha_per_s: float = 2.0
+    bg_update_every: int = 4
     init_median_px: int = 31
     k_sigma: float = 3.5
     k_sigma_high: float = 6.0
     min_threshold: float = 3.0
+    shake_px: float = 0.5
+    highpass_px: int = 31
     min_pixels: int = 3
     link_px: int = 5
     min_range_m: float = 15.0
     max_range_m: float = 6000.0
     gate_scale: float = 1.0
     gate_margin_px: float = 24.0
-    keep_margin_px: int = 12
+    keep_margin_px: int = 6
+    keep_fill: str = "coons"
+    span_ratio: float = 1.2
+    span_slack_px: float = 3.0
+    max_search_span_frac: float = 0.5
     min_quality: float = 0.05
+    reinit_after_s: float = 1.5
+    tracker_gate_hits: int = 5
     tracker: TrackStage = field(default_factory=CvTracker)
 
     def __post_init__(self) -> None:
@@ -84,7 +101,8 @@ class ChainState:
 
     bg: None until the first frame; track: None while searching; last_t_s: timestamp of the
     previous frame (None before the first); keep_box: the target's box frozen in the
-    background; frames: frames stepped so far.
+    background; frames: frames stepped so far; unconfirmed_since_s: since when there has
+    been no confirmed track (None while there is one).
     """
 
     cam: CameraIntrinsics
@@ -94,6 +112,7 @@ class ChainState:
     last_t_s: float | None = None
     keep_box: BoxXYXY | None = None
     frames: int = 0
+    unconfirmed_since_s: float | None = None
 
 
 def initial_state(cam: CameraIntrinsics, cfg: ChainConfig) -> ChainState:
@@ -103,13 +122,38 @@ def initial_state(cam: CameraIntrinsics, cfg: ChainConfig) -> ChainState:
 
 def reset_background(state: ChainState) -> ChainState:
     """Forget the background (it is rebuilt from the next frame); the track is kept."""
-    return replace(state, bg=None, keep_box=None)
+    return replace(state, bg=None, keep_box=None, unconfirmed_since_s=None)
 
 
 def _grow(box: BoxXYXY, margin: int, size_wh: tuple[int, int]) -> BoxXYXY:
     x0, y0, x1, y1 = box
     w, h = size_wh
     return (max(0, x0 - margin), max(0, y0 - margin), min(w, x1 + margin), min(h, y1 + margin))
+
+
+def _track_box(
+    state: ChainState, track: TrackState | None, size_wh: tuple[int, int]
+) -> BoxXYXY | None:
+    """Background box protected for the tracked aircraft: ~1.3 span wide, ~0.9 span tall.
+
+    Built from the track (its filtered position and the span that range implies), never
+    from this frame's mask, so cloud residuals merged into a blob cannot make it grow.
+    """
+    if track is None or not track.x[2] > 1.0:
+        return None
+    uv = project_points(state.cam, track.x[:3].reshape(1, 3))[0]
+    span = state.cam.fx * state.cfg.wingspan_m / float(np.linalg.norm(track.x[:3]))
+    span = min(span, state.cfg.max_search_span_frac * size_wh[0])
+    m = state.cfg.keep_margin_px + 0.15 * span
+    half_w, half_h = 0.5 * span + m, 0.3 * span + m
+    box = (
+        math.floor(uv[0] - half_w),
+        math.floor(uv[1] - half_h),
+        math.ceil(uv[0] + half_w) + 1,
+        math.ceil(uv[1] + half_h) + 1,
+    )
+    x0, y0, x1, y1 = _grow(box, 0, size_wh)
+    return None if x1 - x0 < 3 or y1 - y0 < 3 else (x0, y0, x1, y1)
 
 
 def _expectation(
@@ -125,26 +169,50 @@ def _expectation(
     span_px = math.sqrt(state.cam.fx * state.cam.fy) * state.cfg.wingspan_m / range_m
     # Position uncertainty in pixels widens the window when coasting.
     sig_px = math.sqrt(float(np.trace(pred.cov_cam_m2))) * state.cam.fx / range_m
-    half = state.cfg.gate_scale * span_px + state.cfg.gate_margin_px + 3.0 * min(sig_px, 200.0)
+    slack = 4.0 + 3.0 * min(sig_px, 200.0)
+    half = state.cfg.gate_scale * span_px + state.cfg.gate_margin_px + slack
     w, h = size_wh
     x0, y0 = int(max(0, uv[0] - half)), int(max(0, uv[1] - half))
     x1, y1 = int(min(w, uv[0] + half + 1)), int(min(h, uv[1] + half + 1))
     if x1 - x0 < 8 or y1 - y0 < 8:
         return None
-    return Expectation(uv, span_px, half), (x0, y0, x1, y1)
+    # The span changes by a percent or so per frame; allow for the crude (mask) span's noise.
+    ratio = state.cfg.span_ratio + state.cfg.span_slack_px / max(span_px, 1.0)
+    return Expectation(uv, span_px, half, slack, ratio), (x0, y0, x1, y1)
 
 
-def _span_bounds(state: ChainState) -> tuple[float, float]:
+def _span_bounds(state: ChainState, width_px: int) -> tuple[float, float]:
     f_b = math.sqrt(state.cam.fx * state.cam.fy) * state.cfg.wingspan_m
-    return f_b / state.cfg.max_range_m, f_b / state.cfg.min_range_m
+    hi = min(f_b / state.cfg.min_range_m, state.cfg.max_search_span_frac * width_px)
+    return f_b / state.cfg.max_range_m, hi
 
 
-def _measure(
+def _only_near(fg: ForegroundMask, expect: Expectation) -> ForegroundMask:
+    """The mask restricted to the box the predicted aircraft can occupy.
+
+    Cloud residuals that touch the aircraft would otherwise merge with it into one component
+    and drag its end points away.
+    """
+    ox, oy = fg.origin_xy
+    hh, ww = fg.mask.shape
+    u, v = float(expect.centre_uv[0]) - ox, float(expect.centre_uv[1]) - oy
+    half_w = 0.65 * expect.span_px + expect.slack_px
+    half_h = 0.45 * expect.span_px + expect.slack_px
+    x0, x1 = max(0, int(u - half_w)), min(ww, int(u + half_w) + 2)
+    y0, y1 = max(0, int(v - half_h)), min(hh, int(v + half_h) + 2)
+    mask = np.zeros_like(fg.mask)
+    if x1 > x0 and y1 > y0:
+        mask[y0:y1, x0:x1] = fg.mask[y0:y1, x0:x1]
+    return ForegroundMask(fg.diff, mask, fg.threshold, fg.origin_xy)
+
+
+def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     state: ChainState,
     bg: BackgroundModel,
     frame: Frame,
     gate: BoxXYXY | None,
     expect: Expectation | None,
+    prefer: Expectation | None = None,
 ) -> tuple[Candidate | None, WingspanMeasurement | None, float]:
     """Detect and measure in the window; returns (target, measurement, measured noise)."""
     cfg = state.cfg
@@ -154,10 +222,22 @@ def _measure(
     diff = difference(gray, bg.mean[y0:y1, x0:x1])
     noise = bg.noise_sigma if gate is not None else robust_noise_sigma(diff)
     sigma = max(noise, 0.5)
-    fg = foreground_mask(diff, sigma, cfg.k_sigma, cfg.min_threshold, (x0, y0))
+    edge = None if bg.edge is None else bg.edge[y0:y1, x0:x1]
+    fg = foreground_mask(
+        diff,
+        sigma,
+        cfg.k_sigma,
+        cfg.min_threshold,
+        (x0, y0),
+        edge=edge,
+        shake_px=cfg.shake_px,
+        highpass_px=cfg.highpass_px,
+    )
+    if expect is not None:
+        fg = _only_near(fg, expect)
     high = max(cfg.k_sigma_high * sigma, cfg.min_threshold * cfg.k_sigma_high / cfg.k_sigma)
     cands = find_candidates(fg, cfg.min_pixels, high, cfg.link_px)
-    target = select_target(cands, _span_bounds(state), expect)
+    target = select_target(cands, _span_bounds(state, w), expect, high, prefer)
     if target is None:
         return None, None, noise
     meas = measure_wingtips(diff, (x0, y0), target, sigma)
@@ -172,38 +252,46 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     t_s = float(frame.t_capture_s)
     size_wh = frame.size_wh
     bg = state.bg
-    if bg is None or bg.size_wh != size_wh:
+    unconfirmed_since = state.unconfirmed_since_s
+    if unconfirmed_since is None:
+        unconfirmed_since = t_s
+    stale = t_s - unconfirmed_since > cfg.reinit_after_s
+    if bg is None or bg.size_wh != size_wh or stale:
+        # A distant aircraft on a straight-in approach hardly moves, so a temporal background
+        # absorbs it; re-initialising (compact objects erased from plain sky) finds it again.
         gray = to_gray(frame.image)
-        bg0 = init_background(gray, cfg.init_median_px, 2.0)
-        noise = robust_noise_sigma(difference(gray, bg0.mean))
-        bg = BackgroundModel(bg0.mean, noise, 0)
+        bg = init_background(gray, cfg.init_median_px)
+        unconfirmed_since = t_s
 
     track = state.track
     expect: Expectation | None = None
+    prefer: Expectation | None = None
     gate: BoxXYXY | None = None
     if track is not None:
         eg = _expectation(state, track, t_s, size_wh)
-        if eg is not None:
+        if eg is not None and track.hits >= cfg.tracker_gate_hits:
             expect, gate = eg
+        elif eg is not None:
+            # Tentative: search the whole frame, so a false start cannot hide the aircraft.
+            prefer = eg[0]
 
-    target, meas, noise = _measure(state, bg, frame, gate, expect)
+    _target, meas, noise = _measure(state, bg, frame, gate, expect, prefer)
     fix: CameraFix | None = None
     if meas is not None:
         fix = fix_from_measurement(state.cam, meas, cfg.wingspan_m, t_s)
     new_track = cfg.tracker.advance(track, fix, t_s)
 
-    keep = state.keep_box
-    if target is not None:
-        margin = max(cfg.keep_margin_px, int(0.3 * (target.bbox_xyxy[2] - target.bbox_xyxy[0])))
-        keep = _grow(target.bbox_xyxy, margin, size_wh)
-    elif new_track is None:
-        keep = None
+    keep = _track_box(state, new_track, size_wh)
     bg = _maybe_update_background(
         state, bg=bg, frame=frame, keep=keep, noise=noise, noise_is_fresh=gate is None
     )
 
     out = _output(frame, t_s=t_s, track=new_track, meas=meas, fix=fix, gate=gate)
-    new_state = ChainState(state.cam, cfg, bg, new_track, t_s, keep, state.frames + 1)
+    if new_track is not None and new_track.status == TrackStatus.CONFIRMED:
+        unconfirmed_since = None
+    new_state = ChainState(
+        state.cam, cfg, bg, new_track, t_s, keep, state.frames + 1, unconfirmed_since
+    )
     return new_state, out
 
 
@@ -221,15 +309,15 @@ def _maybe_update_background(
     n = bg.frames_since_update + 1
     sigma = 0.8 * bg.noise_sigma + 0.2 * noise if noise_is_fresh else bg.noise_sigma
     if n < cfg.bg_update_every:
-        return BackgroundModel(bg.mean, sigma, n)
+        return BackgroundModel(bg.mean, sigma, n, bg.edge)
     dt = 1.0 / 30.0
     if state.last_t_s is not None:
         dt = max(1e-3, float(frame.t_capture_s) - state.last_t_s)
     alpha = min(1.0, 1.0 - (1.0 - min(cfg.bg_alpha_per_s * dt, 1.0)) ** n)
     gray = to_gray(frame.image)
-    new = update_background(bg, gray, alpha, () if keep is None else (keep,))
+    new = update_background(bg, gray, alpha, () if keep is None else (keep,), cfg.keep_fill)
     fresh = robust_noise_sigma(difference(gray, new.mean))
-    return BackgroundModel(new.mean, 0.7 * sigma + 0.3 * fresh, 0)
+    return BackgroundModel(new.mean, 0.7 * sigma + 0.3 * fresh, 0, new.edge)
 
 
 def _output(

@@ -6,9 +6,10 @@ approach hardly moves in the image. Two measures keep the aircraft out of it:
 
 - selective update: pixels inside the tracked target's box (grown by a margin) keep their
   old background value;
-- spatial initialisation: the first background is a large median of the first frame, which
-  erases objects much smaller than the window, so an aircraft already in view at start is
-  still found by differencing (a plain first-frame background would contain it).
+- spatial initialisation: in plain sky, small compact objects of the first frame are replaced
+  by a large median of it, so an aircraft already in view at start is still found by
+  differencing (a plain first-frame background would contain it); textured ground keeps the
+  first frame's values.
 """
 
 from __future__ import annotations
@@ -24,6 +25,14 @@ U8Array = npt.NDArray[np.uint8]
 
 BoxXYXY = tuple[int, int, int, int]
 
+# Neighbourhood (pixels) and outlier density below which a region counts as plain sky.
+TEXTURE_WINDOW_PX = 64
+PLAIN_SKY_DENSITY = 0.03
+# Smallest residual (grey levels) that marks an object to erase from the first background.
+INIT_MIN_RESIDUAL = 6.0
+# sigma = MAD / 0.6745 for Gaussian noise.
+MAD_TO_SIGMA = 1.4826
+
 
 @dataclass(frozen=True, slots=True)
 class BackgroundModel:
@@ -31,11 +40,14 @@ class BackgroundModel:
 
     noise_sigma: robust 1-sigma of (frame - background) in grey levels, smoothed over frames.
     frames_since_update: frames since the last full-frame update (updates are periodic).
+    edge: (H, W) float32 gradient magnitude of mean (grey levels per pixel): a camera shake
+    of d pixels changes a pixel by about d * edge, which the threshold must allow for.
     """
 
     mean: F32Array
     noise_sigma: float
     frames_since_update: int = 0
+    edge: F32Array | None = None
 
     @property
     def size_wh(self) -> tuple[int, int]:
@@ -49,14 +61,56 @@ def to_gray(image: U8Array) -> U8Array:
     return np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
 
 
-def init_background(gray: U8Array, median_px: int, noise_sigma: float) -> BackgroundModel:
-    """First background: median of the first frame over a median_px window (odd, >= 3)."""
-    k = max(3, median_px | 1)
-    # medianBlur needs uint8 for windows above 5 px; downsample first to keep it fast.
+def init_background(gray: U8Array, median_px: int, k_sigma: float = 4.0) -> BackgroundModel:
+    """First background from one frame, with small compact objects in plain sky erased.
+
+    med: the frame's median over a median_px window (computed at half resolution). Pixels
+    that differ from med by more than k_sigma noise, in a neighbourhood where such pixels are
+    rare (plain sky, not grass or trees), take the median value; everything else keeps the
+    frame's own value, so textured ground does not light up in the first differences.
+    """
+    k = max(3, (median_px // 2) | 1)
     small = cv2.resize(gray, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
-    med = cv2.medianBlur(small, max(3, (k // 2) | 1))
-    full = cv2.resize(med, (gray.shape[1], gray.shape[0]), interpolation=cv2.INTER_LINEAR)
-    return BackgroundModel(np.asarray(full, dtype=np.float32), float(noise_sigma), 0)
+    med_small = cv2.medianBlur(small, k)
+    med = np.asarray(
+        cv2.resize(med_small, (gray.shape[1], gray.shape[0]), interpolation=cv2.INTER_LINEAR),
+        dtype=np.float32,
+    )
+    frame = gray.astype(np.float32)
+    resid = frame - med
+    sigma = robust_noise_sigma(resid)
+    blob = (np.abs(resid) > max(k_sigma * sigma, INIT_MIN_RESIDUAL)).astype(np.float32)
+    density = cv2.blur(
+        cv2.resize(blob, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA),
+        (TEXTURE_WINDOW_PX // 4, TEXTURE_WINDOW_PX // 4),
+    )
+    density = cv2.resize(density, (gray.shape[1], gray.shape[0]), interpolation=cv2.INTER_LINEAR)
+    grown = cv2.dilate(blob, np.ones((9, 9), np.uint8))
+    replace = (grown > 0) & (density < PLAIN_SKY_DENSITY)
+    mean = np.where(replace, med, frame).astype(np.float32)
+    return BackgroundModel(mean, sigma, 0, gradient_magnitude(mean))
+
+
+def robust_noise_sigma(diff: F32Array, step: int = 4) -> float:
+    """1-sigma noise of a difference image: median absolute deviation, then clipped RMS.
+
+    Sub-sampled by `step` in both axes for speed; the aircraft covers a tiny fraction of the
+    frame, so the estimate ignores it. Compressed video often has most differences exactly 0
+    (MAD = 0), so the MAD only seeds a 3-sigma-clipped RMS, which sees the real spread.
+    """
+    sample = diff[::step, ::step]
+    if sample.size < 16:
+        sample = diff
+    med = float(np.median(sample))
+    dev = np.abs(sample - med)
+    sigma = max(float(MAD_TO_SIGMA * np.median(dev)), 0.25)
+    for _ in range(2):
+        inl = dev[dev < 3.0 * sigma]
+        if inl.size < 16:
+            break
+        # 1.0135: the variance lost by clipping a Gaussian at 3 sigma.
+        sigma = max(1.0135 * float(np.sqrt(np.mean(inl * inl))), 0.25)
+    return sigma
 
 
 def update_background(
@@ -64,22 +118,58 @@ def update_background(
     gray: U8Array,
     alpha: float,
     keep_boxes: tuple[BoxXYXY, ...] = (),
+    fill: str = "coons",
 ) -> BackgroundModel:
     """Running average bg <- (1 - alpha) bg + alpha * gray, except inside keep_boxes.
 
-    alpha: weight of the new frame (0..1). keep_boxes: (x0, y0, x1, y1) pixel boxes whose
-    background is frozen (the target). Returns a new model; bg is not modified.
+    alpha: weight of the new frame (0..1). keep_boxes: (x0, y0, x1, y1) pixel boxes around
+    the target: their inside is not averaged (that would absorb the aircraft) but filled by
+    a Coons patch from the updated background on the box's border, so the sky behind the
+    aircraft still follows drifting clouds (fill="coons"), or keeping the old background
+    (fill="freeze"). Returns a new model; bg is not modified.
     """
     new: F32Array = np.asarray(
         cv2.addWeighted(bg.mean, 1.0 - alpha, gray.astype(np.float32), alpha, 0.0),
         dtype=np.float32,
     )
-    for x0, y0, x1, y1 in keep_boxes:
-        new[y0:y1, x0:x1] = bg.mean[y0:y1, x0:x1]
-    return BackgroundModel(new, bg.noise_sigma, 0)
+    h, w = new.shape
+    for box in keep_boxes:
+        x0, y0, x1, y1 = max(box[0], 0), max(box[1], 0), min(box[2], w), min(box[3], h)
+        if fill == "freeze":
+            new[y0:y1, x0:x1] = bg.mean[y0:y1, x0:x1]
+        elif x1 - x0 >= 3 and y1 - y0 >= 3:
+            new[y0:y1, x0:x1] = coons_fill(new[y0:y1, x0:x1])
+    return BackgroundModel(new, bg.noise_sigma, 0, gradient_magnitude(new))
+
+
+def coons_fill(patch: F32Array) -> F32Array:
+    """(h, w) patch -> the same border, inside the bilinearly blended (Coons) interpolation."""
+    h, w = patch.shape
+    u = np.linspace(0.0, 1.0, w, dtype=np.float32)[None, :]
+    v = np.linspace(0.0, 1.0, h, dtype=np.float32)[:, None]
+    top, bottom = patch[0:1, :], patch[h - 1 : h, :]
+    left, right = patch[:, 0:1], patch[:, w - 1 : w]
+    c00, c01 = patch[0, 0], patch[0, w - 1]
+    c10, c11 = patch[h - 1, 0], patch[h - 1, w - 1]
+    out = (
+        (1 - v) * top
+        + v * bottom
+        + (1 - u) * left
+        + u * right
+        - ((1 - u) * (1 - v) * c00 + u * (1 - v) * c01 + (1 - u) * v * c10 + u * v * c11)
+    )
+    return np.asarray(out, dtype=np.float32)
+
+
+def gradient_magnitude(mean: F32Array) -> F32Array:
+    """(H, W) float32 |grad| of the background (grey levels per pixel, max over 3x3)."""
+    gx = cv2.Sobel(mean, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(mean, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    mag = cv2.magnitude(gx, gy)
+    return np.asarray(cv2.dilate(mag, np.ones((3, 3), np.uint8)), dtype=np.float32)
 
 
 def with_noise(bg: BackgroundModel, measured_sigma: float, weight: float) -> BackgroundModel:
     """Blend a new noise measurement into the model (exponential smoothing with weight)."""
     sigma = (1.0 - weight) * bg.noise_sigma + weight * measured_sigma
-    return BackgroundModel(bg.mean, float(sigma), bg.frames_since_update + 1)
+    return BackgroundModel(bg.mean, float(sigma), bg.frames_since_update + 1, bg.edge)

@@ -13,10 +13,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from service.vision.background import F32Array, U8Array
+from service.vision.background import F32Array, U8Array, robust_noise_sigma
 
-# sigma = MAD / 0.6745 for Gaussian noise.
-MAD_TO_SIGMA = 1.4826
+__all__ = ["ForegroundMask", "difference", "foreground_mask", "robust_noise_sigma"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -37,35 +36,35 @@ def difference(gray: U8Array, bg_mean: F32Array) -> F32Array:
     return np.asarray(cv2.subtract(gray.astype(np.float32), bg_mean), dtype=np.float32)
 
 
-def robust_noise_sigma(diff: F32Array, step: int = 4) -> float:
-    """1-sigma noise of a difference image from the median absolute deviation.
-
-    Sub-sampled by `step` in both axes for speed; the aircraft covers a tiny fraction of the
-    frame, so the median ignores it.
-    """
-    sample = diff[::step, ::step]
-    if sample.size < 16:
-        sample = diff
-    med = float(np.median(sample))
-    return float(MAD_TO_SIGMA * np.median(np.abs(sample - med)))
-
-
-def foreground_mask(
+def foreground_mask(  # noqa: PLR0917 - the thresholds read best in this order
     diff: F32Array,
     noise_sigma: float,
     k_sigma: float,
     min_threshold: float,
     origin_xy: tuple[int, int] = (0, 0),
+    edge: F32Array | None = None,
+    shake_px: float = 0.0,
+    highpass_px: int = 0,
 ) -> ForegroundMask:
-    """Binarise |diff| > max(k_sigma * noise_sigma, min_threshold), then clean up.
+    """Binarise |diff| > max(k_sigma * noise_sigma, min_threshold) + shake_px * edge.
+
+    edge: (h, w) background gradient magnitude in the window (grey levels per pixel): the
+    term shake_px * edge is what a camera shake of shake_px pixels would change, so the
+    horizon and runway edges do not light up when the mast vibrates. highpass_px > 1: the
+    mask is taken on diff minus its highpass_px box mean (kills broad cloud residuals).
 
     Clean-up: a 3x3 closing joins the pixels of a thin, broken wing line (opening would erase a
     one-pixel wing far away); isolated noise pixels are dropped later by component size.
     """
     thr = max(k_sigma * noise_sigma, min_threshold)
-    absd = cv2.absdiff(diff, np.zeros_like(diff))
-    _, binary = cv2.threshold(absd, thr, 255.0, cv2.THRESH_BINARY)
-    mask = np.asarray(binary, dtype=np.uint8)
+    absd = np.abs(diff)
+    if highpass_px > 1:
+        # Drifting clouds leave broad, smooth residuals; the aircraft is small and sharp.
+        k = int(highpass_px) | 1
+        absd = np.abs(diff - cv2.blur(diff, (k, k), borderType=cv2.BORDER_REFLECT))
+    if edge is not None and shake_px > 0:
+        absd = absd - shake_px * edge
+    mask = np.where(absd > thr, np.uint8(255), np.uint8(0)).astype(np.uint8)
     mask = np.asarray(
         cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)), dtype=np.uint8
     )

@@ -20,6 +20,8 @@ FloatArray = npt.NDArray[np.float64]
 
 # Components examined per frame, largest contrast mass first (clouds can break into many).
 MAX_COMPONENTS = 40
+# Score bonus of a candidate that agrees with a tentative track.
+PREFER_BONUS = 2.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,11 +53,13 @@ class Candidate:
 
 @dataclass(frozen=True, slots=True)
 class Expectation:
-    """What the track predicts: centre (u, v) in pixels, span in pixels, gate radius in pixels."""
+    """What the track predicts: centre (u, v), span, gate radius and position slack, pixels."""
 
     centre_uv: FloatArray
     span_px: float
     radius_px: float
+    slack_px: float = 4.0
+    max_span_ratio: float = 2.0
 
 
 def _principal_extremes(pix: FloatArray) -> tuple[FloatArray, float, float]:
@@ -112,8 +116,13 @@ def find_candidates(
     n, labels, stats, _ = cv2.connectedComponentsWithStats(linked, connectivity=8)
     if n <= 1:
         return []
-    order = np.argsort(-stats[1:, cv2.CC_STAT_AREA])[: MAX_COMPONENTS * 4] + 1
     absd = np.abs(fg.diff)
+    # Hysteresis: only components holding a pixel above the high threshold, strongest first.
+    strong = (absd > high_threshold) & (clean > 0)
+    peaks = np.zeros(n, np.float32)
+    np.maximum.at(peaks, labels[strong].astype(np.intp), absd[strong])
+    peaks[0] = 0.0
+    order = [int(i) for i in np.argsort(-peaks)[:MAX_COMPONENTS] if peaks[i] > 0]
     ox, oy = fg.origin_xy
     out: list[Candidate] = []
     for i in order:
@@ -125,8 +134,6 @@ def find_candidates(
             continue
         vals = absd[y : y + h, x : x + w][ys, xs]
         peak = float(vals.max())
-        if peak < high_threshold:
-            continue
         pix = np.column_stack([xs + x + ox, ys + y + oy]).astype(np.float64)
         tips, span, thick = _principal_extremes(pix)
         out.append(
@@ -146,32 +153,52 @@ def find_candidates(
 
 
 def score_candidate(
-    c: Candidate, span_range_px: tuple[float, float], expect: Expectation | None
+    c: Candidate,
+    span_range_px: tuple[float, float],
+    expect: Expectation | None,
+    high_threshold: float = 1.0,
 ) -> float | None:
     """Higher is better; None when the candidate cannot be the aircraft."""
     lo, hi = span_range_px
     if not lo <= c.span_px <= hi:
         return None
-    score = math.log(max(c.mass, 1.0)) + 2.0 * min(c.aspect, 6.0) / 6.0
+    # A sharp, contrasted, elongated object scores high; broad faint residuals score low.
+    score = (
+        0.5 * math.log(max(c.mass, 1.0))
+        + 3.0 * math.log(max(c.peak, 1e-3) / max(high_threshold, 1e-3))
+        + 2.0 * min(c.aspect, 6.0) / 6.0
+    )
     if expect is not None:
         dist = float(np.hypot(*(c.centre_uv - expect.centre_uv)))
         if dist > expect.radius_px:
             return None
         size_ratio = math.log(c.span_px / max(expect.span_px, 1.0))
-        if abs(size_ratio) > math.log(2.0):
+        if abs(size_ratio) > math.log(expect.max_span_ratio):
             return None
         score -= 4.0 * (dist / expect.radius_px) ** 2 + 8.0 * size_ratio**2
     return score
 
 
 def select_target(
-    cands: list[Candidate], span_range_px: tuple[float, float], expect: Expectation | None
+    cands: list[Candidate],
+    span_range_px: tuple[float, float],
+    expect: Expectation | None,
+    high_threshold: float = 1.0,
+    prefer: Expectation | None = None,
 ) -> Candidate | None:
-    """The best-scoring candidate, or None when none is plausible."""
+    """The best-scoring candidate, or None when none is plausible.
+
+    expect: a hard gate (a confirmed track); prefer: a soft one (a tentative track): a
+    candidate that agrees with it gets PREFER_BONUS, the others still compete.
+    """
     best: Candidate | None = None
     best_score = -math.inf
     for c in cands:
-        s = score_candidate(c, span_range_px, expect)
+        s = score_candidate(c, span_range_px, expect, high_threshold)
+        if s is not None and prefer is not None:
+            agrees = score_candidate(c, span_range_px, prefer, high_threshold)
+            if agrees is not None:
+                s += PREFER_BONUS
         if s is not None and s > best_score:
             best, best_score = c, s
     return best

@@ -35,8 +35,10 @@ FloatArray = npt.NDArray[np.float64]
 OUTER_SAMPLES = 3
 # First sample of the integrated tail, relative to the crude (binary) end point.
 INNER_START = -2
+# Sampling step along and across the wing, pixels.
+STEP_PX = 0.5
 # Floor on the span sigma: what the model cannot know (PSF asymmetry, compression).
-SIGMA_SPAN_FLOOR_PX = 0.05
+SIGMA_SPAN_FLOOR_PX = 0.25
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,8 +77,10 @@ def refine_tip(
     the aircraft; half_width_px: half the across-wing window; inner_px: plateau length.
     """
     normal = np.array([-outward[1], outward[0]])
-    s = np.arange(-inner_px, OUTER_SAMPLES + 1, dtype=np.float64)
-    t = np.arange(-half_width_px, half_width_px + 1, dtype=np.float64)
+    # Half-pixel steps: a unit-step sum of bilinear samples on a rotated grid is not the
+    # integral of the image (errors of ~0.1 px at some bank angles); half steps cut that.
+    s = np.arange(-inner_px, OUTER_SAMPLES + STEP_PX / 2, STEP_PX, dtype=np.float64)
+    t = np.arange(-half_width_px, half_width_px + STEP_PX / 2, STEP_PX, dtype=np.float64)
     grid = (
         crude_uv[None, None, :]
         + s[:, None, None] * outward[None, None, :]
@@ -85,27 +89,41 @@ def refine_tip(
     patch = _sample_grid(diff, origin_xy, grid).astype(np.float64)  # (n_s, n_t)
     plateau_idx = s <= INNER_START - 1
     sign = 1.0 if patch[plateau_idx].sum() >= 0 else -1.0
-    # Matched across-wing weights: the mean cross profile of the plateau. A straight wing end
-    # is separable (c(s) g(t)), so the weighted profile keeps the area identity.
-    g = np.clip(sign * patch[plateau_idx].mean(axis=0), 0.0, None)  # (n_t,)
-    if g.max() <= 0:
-        return None
-    w_t = g / g.max()
-    profile = sign * patch @ w_t  # (n_s,)
-    plateau = float(profile[plateau_idx].mean())
-    n_eff = float((w_t**2).sum())
-    snr = plateau / max(noise_sigma * math.sqrt(n_eff), 1e-6)
-    if plateau <= 0 or snr < 1.5:
-        return None
+    # Uniform weights across the window: the wing's cross-section changes towards the tip
+    # (dihedral moves it, taper thins it), so no fixed cross profile may be assumed.
+    profile = sign * patch.sum(axis=1) * STEP_PX  # (n_s,) grey levels x pixels
+    n_t = len(t)
+    sigma_n_row = noise_sigma * math.sqrt(n_t * STEP_PX)  # noise of one profile value
+    ps, pv = s[plateau_idx], profile[plateau_idx]
     tail = s >= INNER_START
-    s_tip = (INNER_START - 0.5) + float(profile[tail].sum()) / plateau
-    t_c = float((g * t).sum() / g.sum())
-    sigma_s = noise_sigma * math.sqrt(n_eff * int(tail.sum())) / plateau
+    s0 = INNER_START - 0.5 * STEP_PX
+    area = STEP_PX * float(profile[tail].sum())
+    s_tip, plateau = _edge_from_area(ps, pv, s0, area)
+    snr = plateau / max(sigma_n_row, 1e-6)
+    if not math.isfinite(s_tip) or plateau <= 0 or snr < 1.5:
+        return None
+    # Beyond the sampled stretch the estimate means nothing; the next iteration re-centres.
+    s_tip = float(np.clip(s_tip, -inner_px, OUTER_SAMPLES + 0.5))
+    near = (s >= INNER_START - 2) & (s <= 0)
+    g = np.clip(sign * patch[near].sum(axis=0), 0.0, None)
+    t_c = float((g * t).sum() / g.sum()) if g.sum() > 0 else 0.0
+    sigma_s = sigma_n_row * math.sqrt(int(tail.sum()) * STEP_PX) / plateau
     # The plateau is noisy too: its relative error scales the integrated distance.
-    rel_plateau = noise_sigma * math.sqrt(n_eff / max(int(plateau_idx.sum()), 1)) / plateau
-    sigma_s = math.hypot(sigma_s, rel_plateau * (s_tip - INNER_START + 0.5))
+    rel_plateau = sigma_n_row / math.sqrt(max(len(ps) * STEP_PX, 1.0)) / plateau
+    sigma_s = math.hypot(sigma_s, rel_plateau * (s_tip - s0))
     uv = crude_uv + s_tip * outward + t_c * normal
     return TipEstimate(np.asarray(uv, dtype=np.float64), float(sigma_s), float(snr))
+
+
+def _edge_from_area(ps: FloatArray, pv: FloatArray, s0: float, area: float) -> tuple[float, float]:
+    """Edge position e = s0 + area / P and the plateau P (median of pv over the outer half of
+    the plateau samples ps, nearest the tip, where a tapering wing is thinnest).
+    """
+    outer = ps >= 0.5 * (float(ps.min()) + float(ps.max()))
+    plateau = float(np.median(pv[outer])) if np.any(outer) else float(np.median(pv))
+    if plateau <= 0:
+        return math.nan, plateau
+    return s0 + area / plateau, plateau
 
 
 def _half_width(cand: Candidate, tip: FloatArray, axis: FloatArray, inner_px: int) -> int:
