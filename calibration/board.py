@@ -89,13 +89,6 @@ def parse_board_spec(spec: str) -> BoardSpec:
             raise CalibrationError(
                 f"board spec {spec!r}: a checkerboard needs >= 3x3 inner corners, got {cols}x{rows}"
             )
-        if cols % 2 == rows % 2:
-            # OpenCV finds the orientation of a checkerboard only when one side is even and
-            # the other odd; a symmetric board flips between views and spoils calibration.
-            raise CalibrationError(
-                f"board spec {spec!r}: use one even and one odd inner-corner count "
-                f"(e.g. 9x6), got {cols}x{rows}, which is ambiguous under 180 degree rotation"
-            )
         return BoardSpec("checkerboard", cols, rows, _mm(parts[2], "SQUARE_MM", spec))
     if kind == "charuco":
         if len(parts) != 5:

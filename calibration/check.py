@@ -83,6 +83,24 @@ def refit_focal_ratio(camera: CameraIntrinsics, views: Sequence[BoardView]) -> t
     return float(k[0, 0] / camera.fx), float(max(std[0], std[1]) / camera.fx)
 
 
+def _check_one(camera: CameraIntrinsics, v: BoardView) -> tuple[CheckedView, FloatArray]:
+    """Pose-only fit of one view: its table row and its (N,) squared residuals, px^2."""
+    obj = v.corners_board_m.reshape(-1, 1, 3)
+    img = v.corners_uv.reshape(-1, 1, 2)
+    ok, rvec, tvec = cv2.solvePnP(
+        obj, img, camera.camera_matrix, camera.dist_coeffs, flags=cv2.SOLVEPNP_IPPE
+    )
+    if not ok:
+        raise CalibrationError(f"could not solve the board pose in {v.name}")
+    rvec, tvec = cv2.solvePnPRefineLM(
+        obj, img, camera.camera_matrix, camera.dist_coeffs, rvec, tvec
+    )
+    proj, _ = cv2.projectPoints(obj, rvec, tvec, camera.camera_matrix, camera.dist_coeffs)
+    err = np.linalg.norm(v.corners_uv - np.asarray(proj).reshape(-1, 2), axis=1)
+    row = CheckedView(v.name, len(err), float(np.sqrt(np.mean(err**2))), float(err.max()))
+    return row, np.asarray(err**2, dtype=np.float64)
+
+
 def check_views(
     camera: CameraIntrinsics, views: Sequence[BoardView], image_size_wh: tuple[int, int]
 ) -> CheckResult:
@@ -94,25 +112,8 @@ def check_views(
         )
     if not views:
         raise CalibrationError("no board found in any image: nothing to check")
-    checked: list[CheckedView] = []
-    sq: list[FloatArray] = []
-    for v in views:
-        obj = v.corners_board_m.reshape(-1, 1, 3)
-        img = v.corners_uv.reshape(-1, 1, 2)
-        ok, rvec, tvec = cv2.solvePnP(
-            obj, img, camera.camera_matrix, camera.dist_coeffs, flags=cv2.SOLVEPNP_IPPE
-        )
-        if not ok:
-            raise CalibrationError(f"could not solve the board pose in {v.name}")
-        rvec, tvec = cv2.solvePnPRefineLM(
-            obj, img, camera.camera_matrix, camera.dist_coeffs, rvec, tvec
-        )
-        proj, _ = cv2.projectPoints(obj, rvec, tvec, camera.camera_matrix, camera.dist_coeffs)
-        err = np.linalg.norm(v.corners_uv - np.asarray(proj).reshape(-1, 2), axis=1)
-        sq.append(err**2)
-        checked.append(
-            CheckedView(v.name, len(err), float(np.sqrt(np.mean(err**2))), float(err.max()))
-        )
+    checked = [_check_one(camera, v) for v in views]
+    sq = [c[1] for c in checked]
     rms = float(np.sqrt(np.mean(np.concatenate(sq))))
     ratio, ratio_std = refit_focal_ratio(camera, views)
     warnings: list[str] = []
@@ -136,4 +137,5 @@ def check_views(
             f"these views fix the focal length only to +/- {ratio_std:.2%}: add views with the "
             "board tilted 30-45 deg for a stronger check"
         )
-    return CheckResult(tuple(checked), rms, ratio, ratio_std, rms_ok and focal_ok, tuple(warnings))
+    rows = tuple(c[0] for c in checked)
+    return CheckResult(rows, rms, ratio, ratio_std, rms_ok and focal_ok, tuple(warnings))

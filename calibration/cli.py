@@ -44,7 +44,14 @@ def register(subparsers: Any) -> None:
         description="Measure the camera: focal length, FOV, distortion and its surveyed pose.",
     )
     sub = p.add_subparsers(dest="calibrate_command", metavar="STEP", required=True)
+    _add_board(sub)
+    _add_intrinsics(sub)
+    _add_fov(sub)
+    _add_pose(sub)
+    _add_check(sub)
 
+
+def _add_board(sub: Any) -> None:
     b = sub.add_parser("board", help="write a printable calibration board (PNG or PDF)")
     b.add_argument("--type", choices=sorted(DEFAULT_SPECS), help="board type with its default")
     b.add_argument("--board", metavar="SPEC", help=SPEC_HELP)
@@ -53,6 +60,8 @@ def register(subparsers: Any) -> None:
     b.add_argument("--out", required=True, type=Path, help="board.png or board.pdf")
     b.set_defaults(func=run_board)
 
+
+def _add_intrinsics(sub: Any) -> None:
     i = sub.add_parser("intrinsics", help="focal length, principal point, distortion, FOV")
     src = i.add_mutually_exclusive_group(required=True)
     src.add_argument("--images", type=Path, metavar="DIR", help="folder of board images")
@@ -83,6 +92,8 @@ def register(subparsers: Any) -> None:
     i.add_argument("--max-frames", type=int, default=3000, help="--source: frames to read")
     i.set_defaults(func=run_intrinsics)
 
+
+def _add_fov(sub: Any) -> None:
     f = sub.add_parser("fov", help="focal length in pixels <-> field of view")
     f.add_argument("--width", type=int, required=True, help="image width, px")
     f.add_argument("--height", type=int, required=True, help="image height, px")
@@ -96,6 +107,8 @@ def register(subparsers: Any) -> None:
     f.add_argument("--out", type=Path, help="also write an OpenCV camera file (no distortion)")
     f.set_defaults(func=run_fov)
 
+
+def _add_pose(sub: Any) -> None:
     s = sub.add_parser("pose", help="camera position and orientation from surveyed points")
     s.add_argument("--camera", required=True, type=Path, help="camera file (intrinsics)")
     s.add_argument("--points", required=True, type=Path, help="survey CSV, see the docs")
@@ -113,6 +126,8 @@ def register(subparsers: Any) -> None:
     s.add_argument("--ransac-px", type=float, default=4.0, help="RANSAC inlier threshold")
     s.set_defaults(func=run_pose)
 
+
+def _add_check(sub: Any) -> None:
     c = sub.add_parser("check", help="reprojection check of a camera file on new views")
     c.add_argument("--camera", required=True, type=Path, help="camera file")
     c.add_argument("--images", required=True, type=Path, metavar="DIR", help="new views")

@@ -111,6 +111,49 @@ def calibrate_intrinsics(
     """
     require_views(len(views), len(views), spec)
     w, h = image_size_wh
+    rms, camera, rvecs, tvecs, std_px = _solve(
+        views, image_size_wh, model=model, fix_hfov_deg=fix_hfov_deg, fix_aspect=fix_aspect
+    )
+    reports, residuals = _per_view(views, camera, rvecs, tvecs)
+    grid = covered_cells([v.corners_uv for v in views], (w, h))
+    fov = fov_from_focal(w, h, camera.fx, camera.fy)
+    warnings = _warnings(
+        spec,
+        fov=fov,
+        rms=rms,
+        std_px=std_px,
+        reports=reports,
+        focal_fixed=fix_hfov_deg is not None,
+    )
+    warnings += coverage_warnings(grid)
+    warnings += reach_warnings(radial_reach([v.corners_uv for v in views], (w, h)))
+    for text in warnings:
+        log.info("warning: %s", text)
+    return IntrinsicsResult(
+        camera,
+        fov,
+        rms,
+        std_px,
+        tuple(reports),
+        tuple(v.corners_uv for v in views),
+        tuple(residuals),
+        float(grid.mean()),
+        tuple(warnings),
+    )
+
+
+def _solve(
+    views: Sequence[BoardView],
+    image_size_wh: tuple[int, int],
+    *,
+    model: DistortionModel,
+    fix_hfov_deg: float | None,
+    fix_aspect: bool,
+) -> tuple[
+    float, CameraIntrinsics, list[FloatArray], list[FloatArray], tuple[float, float, float, float]
+]:
+    """cv2.calibrateCameraExtended: (rms px, camera, rvecs, tvecs, 1-sigma fx fy cx cy px)."""
+    w, h = image_size_wh
     flags = _MODEL_FLAGS[model]
     k0 = np.array([[max(w, h), 0.0, (w - 1) / 2.0], [0.0, max(w, h), (h - 1) / 2.0], [0, 0, 1]])
     if fix_hfov_deg is not None:
@@ -130,42 +173,22 @@ def calibrate_intrinsics(
         raise CalibrationError(f"OpenCV could not calibrate from these views: {exc.err}") from exc
     rms, k_raw, dist_raw, rvecs_raw, tvecs_raw, std_intr, _, _ = out
     k = np.asarray(k_raw, dtype=np.float64)
-    dist = np.asarray(dist_raw, dtype=np.float64).reshape(-1)[:n_dist]
-    rvecs = [np.asarray(r, dtype=np.float64) for r in rvecs_raw]
-    tvecs = [np.asarray(t, dtype=np.float64) for t in tvecs_raw]
     if not (0 <= k[0, 2] <= w and 0 <= k[1, 2] <= h) or k[0, 0] <= 0 or k[1, 1] <= 0:
         raise CalibrationError(
             f"calibration diverged (fx={k[0, 0]:.1f}, cx={k[0, 2]:.1f}, cy={k[1, 2]:.1f} for a "
             f"{w}x{h} image): add tilted views that cover the whole image"
         )
-    camera = CameraIntrinsics(k, dist, (w, h))
-    reports, residuals = _per_view(views, camera, rvecs, tvecs)
+    dist = np.asarray(dist_raw, dtype=np.float64).reshape(-1)[:n_dist]
     std = np.asarray(std_intr, dtype=np.float64).reshape(-1)
-    std_px = (float(std[0]), float(std[1]), float(std[2]), float(std[3]))
-    grid = covered_cells([v.corners_uv for v in views], (w, h))
-    fov = fov_from_focal(w, h, camera.fx, camera.fy)
-    warnings = _warnings(
-        spec,
-        fov=fov,
-        rms=float(rms),
-        std_px=std_px,
-        reports=reports,
-        focal_fixed=fix_hfov_deg is not None,
-    )
-    warnings += coverage_warnings(grid)
-    warnings += reach_warnings(radial_reach([v.corners_uv for v in views], (w, h)))
-    for text in warnings:
-        log.info("warning: %s", text)
-    return IntrinsicsResult(
-        camera,
-        fov,
+    sfx, sfy = float(std[0]), float(std[1])
+    if fix_aspect:  # OpenCV reports the one focal sigma under fy
+        sfx = sfy = max(sfx, sfy)
+    return (
         float(rms),
-        std_px,
-        tuple(reports),
-        tuple(v.corners_uv for v in views),
-        tuple(residuals),
-        float(grid.mean()),
-        tuple(warnings),
+        CameraIntrinsics(k, dist, (w, h)),
+        [np.asarray(r, dtype=np.float64) for r in rvecs_raw],
+        [np.asarray(t, dtype=np.float64) for t in tvecs_raw],
+        (sfx, sfy, float(std[2]), float(std[3])),
     )
 
 

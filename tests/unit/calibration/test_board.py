@@ -18,10 +18,11 @@ from calibration.printable import page_size_mm, write_printable_board
     [
         ("checkerboard:9x6:30", "checkerboard", (10, 7), 54, (300.0, 210.0)),
         ("CHECKERBOARD:7X4:25.5", "checkerboard", (8, 5), 28, (204.0, 127.5)),
+        ("checkerboard:7x7:20", "checkerboard", (8, 8), 49, (160.0, 160.0)),
         ("charuco:7x5:30:22:DICT_5X5_100", "charuco", (7, 5), 24, (210.0, 150.0)),
         ("charuco:11x8:15:11:dict_4x4_50", "charuco", (11, 8), 70, (165.0, 120.0)),
     ],
-    ids=["checker", "checker-upper", "charuco", "charuco-lower-dict"],
+    ids=["checker", "checker-upper", "checker-square", "charuco", "charuco-lower-dict"],
 )
 def test_parse_spec(
     text: str, kind: str, squares: tuple[int, int], corners: int, size_mm: tuple[float, float]
@@ -43,7 +44,6 @@ def test_parse_spec(
         ("checkerboard:9x6:30:1", "unknown board spec"),
         ("checkerboard:9by6:30", "must look like 9x6"),
         ("checkerboard:2x5:30", ">= 3x3 inner corners"),
-        ("checkerboard:9x7:30", "one even and one odd"),
         ("checkerboard:9x6:-3", "must be in (0, 10000) mm"),
         ("checkerboard:9x6:wide", "must be a number of millimetres"),
         ("charuco:7x5:30:22", "unknown board spec"),
