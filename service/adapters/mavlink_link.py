@@ -594,8 +594,10 @@ class Uplink:
             hb = self._vehicle_hb_t
             uhb = self._unsigned_hb_t
             rates: dict[str, float] = {}
-            for kind, times in self._send_times.items():
-                recent = [t for t in times if now - t <= RATE_WINDOW_S]
+            # list()/dict() copies are single C calls under the GIL, safe against the
+            # pipeline thread appending meanwhile (a Python-level loop over a deque is not).
+            for kind, times in list(self._send_times.items()):
+                recent = [t for t in list(times) if now - t <= RATE_WINDOW_S]
                 if len(recent) >= 2 and recent[-1] > recent[0]:
                     rates[kind] = (len(recent) - 1) / (recent[-1] - recent[0])
             lat = list(self._latency_ms)
