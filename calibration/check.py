@@ -27,7 +27,8 @@ FloatArray = npt.NDArray[np.float64]
 CHECK_MAX_RMS_PX = 1.0
 MAX_FOCAL_DIFF = 0.003  # 0.3 % of f: a 0.3 % range error
 FOCAL_SIGMAS = 3.0
-_FOCAL_FLAGS = (
+# calibrateCamera flags that leave only one focal length (fx = fy * aspect) free.
+FOCAL_ONLY_FLAGS = (
     cv2.CALIB_USE_INTRINSIC_GUESS
     | cv2.CALIB_FIX_PRINCIPAL_POINT
     | cv2.CALIB_FIX_ASPECT_RATIO
@@ -65,7 +66,7 @@ def refit_focal_ratio(camera: CameraIntrinsics, views: Sequence[BoardView]) -> t
     """(f_new / f_file, 1-sigma) from the views with everything else held from the file."""
     obj = [v.corners_board_m.astype(np.float32).reshape(-1, 1, 3) for v in views]
     img = [v.corners_uv.astype(np.float32).reshape(-1, 1, 2) for v in views]
-    flags = _FOCAL_FLAGS | (cv2.CALIB_RATIONAL_MODEL if camera.dist_coeffs.size > 5 else 0)
+    flags = FOCAL_ONLY_FLAGS | (cv2.CALIB_RATIONAL_MODEL if camera.dist_coeffs.size > 5 else 0)
     try:
         out = cv2.calibrateCameraExtended(
             obj,

@@ -24,6 +24,7 @@ from calibration.images import LiveProgress, capture_views, detect_in_folder
 from calibration.intrinsics import calibrate_intrinsics, require_views
 from calibration.pose import (
     RunwayOptions,
+    SurveyPoint,
     build_station,
     load_survey,
     runway_from_survey,
@@ -32,6 +33,7 @@ from calibration.pose import (
 from calibration.printable import PAPER_MM, write_printable_board
 from calibration.report import check_report, fov_lines, intrinsics_report, pose_report
 from calibration.station import save_station
+from calibration.survey_focal import refine_focal_from_survey
 
 DEFAULT_SPECS = {"checkerboard": "checkerboard:9x6:30", "charuco": "charuco:7x5:30:22:DICT_5X5_100"}
 
@@ -124,6 +126,16 @@ def _add_pose(sub: Any) -> None:
     s.add_argument("--name", default="station", help="station name")
     s.add_argument("--geoid-separation", type=float, default=0.0, help="geoid height N, m")
     s.add_argument("--ransac-px", type=float, default=4.0, help="RANSAC inlier threshold")
+    s.add_argument(
+        "--refine-focal",
+        action="store_true",
+        help="long-lens fallback: also solve f from the landmarks (>= 6, near and far)",
+    )
+    s.add_argument(
+        "--camera-out",
+        type=Path,
+        help="with --refine-focal: camera file to write (default: <camera stem>_survey.yaml)",
+    )
     s.set_defaults(func=run_pose)
 
 
@@ -248,12 +260,41 @@ def run_pose(args: argparse.Namespace) -> int:
         width_m=args.runway_width,
     )
     runway = runway_from_survey(points, opts)
+    if args.refine_focal:
+        cam = _refine_focal(cam, points, args)
+    elif args.camera_out is not None:
+        raise CalibrationError("--camera-out needs --refine-focal")
     res = solve_camera_pose(cam, points, ransac_px=args.ransac_px)
     station = build_station(res.pose, runway, args.name, args.geoid_separation)
     save_station(args.out, station)
     _say(pose_report(res, station))
     _say(f"wrote {args.out}")
     return 0
+
+
+def _refine_focal(
+    cam: CameraIntrinsics, points: list[SurveyPoint], args: argparse.Namespace
+) -> CameraIntrinsics:
+    refit = refine_focal_from_survey(cam, points, ransac_px=args.ransac_px)
+    new = refit.camera
+    out = args.camera_out or args.camera.with_name(args.camera.stem + "_survey.yaml")
+    fov = fov_from_focal(new.image_size_wh[0], new.image_size_wh[1], new.fx, new.fy)
+    notes: dict[str, str | float | int] = {
+        "calibration_method": f"focal from {refit.n_points} surveyed landmarks",
+        "hfov_deg": fov.hfov_deg,
+        "vfov_deg": fov.vfov_deg,
+        "dfov_deg": fov.dfov_deg,
+    }
+    board = read_camera_note(args.camera, "calibration_board")
+    if board:
+        notes["calibration_board"] = board
+    save_opencv_camera_with_notes(out, new, notes)
+    _say(
+        f"focal length from {refit.n_points} landmarks: fx {cam.fx:.3f} -> {new.fx:.3f} px "
+        f"({refit.ratio - 1:+.3%} +/- {refit.ratio_std:.3%}), HFOV {fov.hfov_deg:.4f} deg, "
+        f"RMS {refit.rms_px:.3f} px; wrote {out}"
+    )
+    return new
 
 
 def run_check(args: argparse.Namespace) -> int:

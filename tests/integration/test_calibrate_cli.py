@@ -471,3 +471,29 @@ def test_bad_input_exit_code_from_the_console(tmp_path: Path) -> None:
     )
     assert out.returncode == 2
     assert "board spec 'checkerboard:nine:30'" in out.stderr
+
+
+def test_pose_refine_focal_writes_a_corrected_camera(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    s = make_scene(11)
+    k = s.camera.camera_matrix.copy()
+    k[0, 0] *= 1.02
+    k[1, 1] *= 1.02
+    wrong = tmp_path / "wrong.yaml"
+    save_opencv_camera(wrong, type(s.camera)(k, s.camera.dist_coeffs, s.camera.image_size_wh))
+    rows = [
+        f"{n},{g[0]:.10f},{g[1]:.10f},{g[2]:.4f},{u[0]:.3f},{u[1]:.3f}"
+        for n, g, u in zip(s.names, s.lla, s.picked_uv, strict=True)
+    ]
+    argv = _survey(tmp_path, rows)
+    argv[argv.index("--camera") + 1] = str(wrong)
+    assert main([*argv, "--refine-focal"]) == 0
+    assert "focal length from 16 landmarks" in capsys.readouterr().out
+    fixed = load_camera(tmp_path / "wrong_survey.yaml")
+    assert fixed.fx == pytest.approx(s.camera.fx, rel=0.001)
+    st = load_station(tmp_path / "st.yaml")
+    p = st.camera_pose.position
+    d = geodetic_to_enu(s.position, np.array([p.lat_deg, p.lon_deg, p.height_m]))
+    assert np.linalg.norm(d) < 0.1
+    _fails([*argv, "--camera-out", str(tmp_path / "x.yaml")], "--camera-out needs", capsys)
