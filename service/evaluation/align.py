@@ -163,12 +163,15 @@ def estimate_clock_offset(
             "(need >= 10); give --clock-offset"
         )
     t, p = track.t_s[v], track.pos_m[v]
-    lo = gps_t_s[0] - t.max() + (t.max() - t.min()) * MIN_OVERLAP
-    hi = gps_t_s[-1] - t.min() - (t.max() - t.min()) * MIN_OVERLAP
-    if hi < lo:
-        lo, hi = gps_t_s[0] - t.min(), gps_t_s[-1] - t.max()
-        if hi < lo:
-            raise InputError("the GPS log is shorter than half the track; give --clock-offset")
+    span = float(t.max() - t.min())
+    if gps_t_s[-1] - gps_t_s[0] < MIN_OVERLAP * span:
+        raise InputError(
+            f"the GPS log ({gps_t_s[-1] - gps_t_s[0]:.1f} s) is shorter than half the track "
+            f"({span:.1f} s): cannot estimate the clock offset; give --clock-offset"
+        )
+    # every offset at which at least half of the track's time span has GPS truth
+    lo = gps_t_s[0] - t.max() + span * MIN_OVERLAP
+    hi = gps_t_s[-1] - t.min() - span * MIN_OVERLAP
     grid = np.arange(lo, hi + COARSE_STEP_S, COARSE_STEP_S)
     costs = [_offset_cost(float(d), t, p, gps_t_s, gps_pos_cam_m)[0] for d in grid]
     best = float(grid[int(np.argmin(costs))])

@@ -169,3 +169,12 @@ def test_frame_join_uses_only_common_frames() -> None:
     bad = Track(np.array([9]), np.array([0.3]), np.array([True]), pos[:1], np.array([1.0]))
     with pytest.raises(InputError, match="no frame"):
         match_frames(bad, truth)
+
+
+def test_gps_log_shorter_than_the_track() -> None:
+    st = _station()
+    gps = _gps(st)
+    short_t = gps.t_s[:10]  # 2 s of GPS for a 90 s track
+    tr = _track(np.arange(0.0, 90.0, 0.5))
+    with pytest.raises(InputError, match="shorter than half the track"):
+        estimate_clock_offset(tr, short_t, gps_in_camera(gps, st)[:10])
