@@ -497,3 +497,22 @@ def test_pose_refine_focal_writes_a_corrected_camera(
     d = geodetic_to_enu(s.position, np.array([p.lat_deg, p.lon_deg, p.height_m]))
     assert np.linalg.norm(d) < 0.1
     _fails([*argv, "--camera-out", str(tmp_path / "x.yaml")], "--camera-out needs", capsys)
+
+
+def test_check_and_board_need_a_board(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cam = tmp_path / "plain.yaml"
+    save_opencv_camera(cam, make_scene(11).camera)  # no calibration_board note
+    cv2.imwrite(str(tmp_path / "a.png"), np.zeros((720, 1280), np.uint8))
+    _fails(
+        ["calibrate", "check", "--camera", str(cam), "--images", str(tmp_path)],
+        "does not name its board: pass --board SPEC",
+        capsys,
+    )
+    _fails(
+        ["calibrate", "board", "--out", str(tmp_path / "b.png")], "give --type or --board", capsys
+    )
+    _fails(
+        ["calibrate", "board", "--type", "charuco", "--board", CHECKER, "--out", "b.png"],
+        "--type charuco contradicts",
+        capsys,
+    )
