@@ -39,13 +39,8 @@ from calibration.station import Station, camera_to_geodetic, runway_to_camera
 from service.errors import ConfigError, InputError
 from service.guidance import encode, gate
 from service.guidance.compute import Guidance, ned_offset_m
-from service.guidance.link_status import (
-    LatencyStats,
-    UplinkStatus,
-    VehicleAltitude,
-    VehicleAttitude,
-    VehiclePosition,
-)
+from service.guidance.downlink import VehicleState, apply_message
+from service.guidance.link_status import LatencyStats, UplinkStatus
 from service.guidance.settings import SIGNING_KEY_ENV, MavlinkSettings, parse_signing_key
 from service.guidance.signing import (
     TICKS_PER_S,
@@ -162,18 +157,10 @@ class Uplink:
         self._in_bad: dict[str, int] = {}
         self._send_times: dict[str, deque[float]] = {}
         self._latency_ms: deque[float] = deque(maxlen=LATENCY_SAMPLES)
-        self._vehicle_hb_t: float | None = None
+        self._vehicle = VehicleState()
         self._unsigned_hb_t: float | None = None
-        self._vehicle_status: int | None = None
         self._link_ok = False
         self._link_losses = 0
-        self._global_pos: VehiclePosition | None = None
-        self._gps: VehiclePosition | None = None
-        self._gps2: VehiclePosition | None = None
-        self._attitude: VehicleAttitude | None = None
-        self._altitude: VehicleAltitude | None = None
-        self._local_ned: encode.VehicleLocal | None = None
-        self._time_offset_s: float | None = None
         self._timesync_replies = 0
         self._odometry_resets = 0
         self._t0_s: float | None = None
@@ -394,7 +381,7 @@ class Uplink:
             pos_thr_ned = -ned_offset_m(here, self._threshold_lla)
             return [encode.encode_odometry(g, pos_thr_ned, utc_capture, self._odometry_resets)]
         if profile == "landing_target":
-            local = self._local_ned
+            local = self._vehicle.local_ned
             if local is not None and t_send - local.t_s > VEHICLE_LOCAL_MAX_AGE_S:
                 local = None
             off = ned_offset_m(here, self._touchdown_lla)
@@ -443,7 +430,7 @@ class Uplink:
                     break
                 self._handle(link, msg, now_s)
         with self._lock:
-            hb = self._vehicle_hb_t
+            hb = self._vehicle.heartbeat_t_s
             ok = hb is not None and now_s - hb <= self._cfg.link_timeout_s
             if self._link_ok and not ok:
                 self._link_losses += 1
@@ -503,79 +490,15 @@ class Uplink:
             self._reject("foreign_system")
             return
         self._in_ok[mtype] = self._in_ok.get(mtype, 0) + 1
-        handler = _HANDLERS.get(mtype)
-        if handler is not None:
-            handler(self, link, msg, now_s)
-
-    def _on_heartbeat(self, link: _Link, msg: Any, now_s: float) -> None:
-        if msg.autopilot == mavutil.mavlink.MAV_AUTOPILOT_INVALID:
-            return  # a ground station, camera or companion component, not the autopilot
+        if mtype == "TIMESYNC":
+            self._on_timesync(link, msg, now_s)
+            return
+        vehicle = apply_message(self._vehicle, msg, now_s, self._wall())
         with self._lock:
-            self._vehicle_hb_t = now_s
-            self._vehicle_status = int(msg.system_status)
-
-    def _on_global_position_int(self, link: _Link, msg: Any, now_s: float) -> None:
-        self._global_pos = VehiclePosition(
-            source="GLOBAL_POSITION_INT",
-            lat_deg=msg.lat * 1e-7,
-            lon_deg=msg.lon * 1e-7,
-            alt_msl_m=msg.alt * 1e-3,
-            relative_alt_m=msg.relative_alt * 1e-3,
-            vel_ned_mps=(msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01),
-            t_s=now_s,
-        )
-        if self._altitude is None or self._altitude.alt_terrain_m is None:
-            self._altitude = VehicleAltitude(
-                alt_msl_m=msg.alt * 1e-3,
-                alt_relative_m=msg.relative_alt * 1e-3,
-                alt_terrain_m=None,
-                bottom_clearance_m=None,
-                t_s=now_s,
-            )
-
-    def _on_gps_raw(self, link: _Link, msg: Any, now_s: float) -> None:
-        h_acc = getattr(msg, "h_acc", 0)
-        pos = VehiclePosition(
-            source=msg.get_type(),
-            lat_deg=msg.lat * 1e-7,
-            lon_deg=msg.lon * 1e-7,
-            alt_msl_m=msg.alt * 1e-3,
-            fix_type=int(msg.fix_type),
-            satellites_visible=int(msg.satellites_visible),
-            eph_m=h_acc * 1e-3 if h_acc else None,
-            t_s=now_s,
-        )
-        if msg.get_type() == "GPS2_RAW":
-            self._gps2 = pos
-        else:
-            self._gps = pos
-
-    def _on_attitude(self, link: _Link, msg: Any, now_s: float) -> None:
-        self._attitude = VehicleAttitude(
-            roll_rad=float(msg.roll), pitch_rad=float(msg.pitch), yaw_rad=float(msg.yaw), t_s=now_s
-        )
-
-    def _on_altitude(self, link: _Link, msg: Any, now_s: float) -> None:
-        terrain = float(msg.altitude_terrain)
-        clearance = float(msg.bottom_clearance)
-        self._altitude = VehicleAltitude(
-            alt_msl_m=float(msg.altitude_amsl),
-            alt_relative_m=float(msg.altitude_relative),
-            alt_terrain_m=terrain if math.isfinite(terrain) and terrain > -1000 else None,
-            bottom_clearance_m=clearance if math.isfinite(clearance) and clearance >= 0 else None,
-            t_s=now_s,
-        )
-
-    def _on_local_position_ned(self, link: _Link, msg: Any, now_s: float) -> None:
-        self._local_ned = encode.VehicleLocal(
-            pos_ned_m=np.array([msg.x, msg.y, msg.z], dtype=np.float64), t_s=now_s
-        )
-
-    def _on_system_time(self, link: _Link, msg: Any, now_s: float) -> None:
-        if msg.time_unix_usec > 0:
-            self._time_offset_s = msg.time_unix_usec * 1e-6 - self._wall()
+            self._vehicle = vehicle
 
     def _on_timesync(self, link: _Link, msg: Any, now_s: float) -> None:
+        """Answer a TIMESYNC request (tc1 = 0) with our UTC in ns (PX4 maps time_usec so)."""
         if msg.tc1 != 0:
             return  # a reply to someone's request, not a request to us
         reply = encode.encode_timesync_reply(int(self._wall() * 1e9), int(msg.ts1))
@@ -591,7 +514,8 @@ class Uplink:
     def status(self) -> UplinkStatus:
         now = self._clock()
         with self._lock:
-            hb = self._vehicle_hb_t
+            v = self._vehicle
+            hb = v.heartbeat_t_s
             uhb = self._unsigned_hb_t
             rates: dict[str, float] = {}
             # list()/dict() copies are single C calls under the GIL, safe against the
@@ -619,7 +543,7 @@ class Uplink:
                 signing=self._key is not None,
                 vehicle_heartbeat_age_s=None if hb is None else now - hb,
                 unsigned_heartbeat_age_s=None if uhb is None else now - uhb,
-                vehicle_system_status=self._vehicle_status,
+                vehicle_system_status=v.system_status,
                 link_losses=self._link_losses,
                 sent=dict(self._sent),
                 gate_rejected=dict(self._gate_rejected),
@@ -627,12 +551,12 @@ class Uplink:
                 incoming_rejected=dict(self._in_bad),
                 rates_hz=rates,
                 latency=latency,
-                vehicle_global_position=self._global_pos,
-                vehicle_gps=self._gps,
-                vehicle_gps2=self._gps2,
-                vehicle_attitude=self._attitude,
-                vehicle_altitude=self._altitude,
-                vehicle_time_offset_s=self._time_offset_s,
+                vehicle_global_position=v.global_position,
+                vehicle_gps=v.gps,
+                vehicle_gps2=v.gps2,
+                vehicle_attitude=v.attitude,
+                vehicle_altitude=v.altitude,
+                vehicle_time_offset_s=v.time_offset_s,
                 timesync_replies=self._timesync_replies,
                 links=tuple(self._cfg.urls),
             )
@@ -663,16 +587,3 @@ def _atomic_write(path: Path, text: str) -> None:
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
-
-
-_HANDLERS: dict[str, Callable[[Uplink, _Link, Any, float], None]] = {
-    "HEARTBEAT": Uplink._on_heartbeat,
-    "GLOBAL_POSITION_INT": Uplink._on_global_position_int,
-    "GPS_RAW_INT": Uplink._on_gps_raw,
-    "GPS2_RAW": Uplink._on_gps_raw,
-    "ATTITUDE": Uplink._on_attitude,
-    "ALTITUDE": Uplink._on_altitude,
-    "LOCAL_POSITION_NED": Uplink._on_local_position_ned,
-    "SYSTEM_TIME": Uplink._on_system_time,
-    "TIMESYNC": Uplink._on_timesync,
-}

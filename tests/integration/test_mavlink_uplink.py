@@ -305,6 +305,38 @@ def test_link_loss_cycles(vehicle: FakeVehicle, tmp_path: Path) -> None:
     assert expected_losses <= losses <= expected_losses + ambiguous
 
 
+def test_downlink_telemetry_and_timesync(vehicle: FakeVehicle, tmp_path: Path) -> None:
+    clock = FakeClock()
+    cfg = settings_for(vehicle_port(vehicle), tmp_path)
+    with Uplink(cfg, STATION, clock=clock, wall_clock=clock.wall) as up:
+        up.on_output(None, clock.t)
+        vehicle.drain(clock.t)  # the station's heartbeat: the vehicle now knows where it is
+        v = vehicle.conn.mav
+        vehicle.heartbeat()
+        v.global_position_int_send(1000, 473_977_000, 85_456_000, 512_340, 62_100, 1200, 0, 300, 0)
+        v.gps_raw_int_send(1, 3, 473_977_100, 85_456_100, 512_000, 90, 120, 2500, 9000, 14)
+        v.attitude_send(1000, 0.1, -0.05, 1.5, 0.0, 0.0, 0.0)
+        v.altitude_send(1, 500.0, 510.0, 510.2, 60.0, 55.0, 58.0)
+        v.system_time_send(int((clock.wall() + 0.25) * 1e6), 1000)
+        v.timesync_send(0, 123_456_789)
+        clock.advance(0.01)
+        up.on_output(None, clock.t)
+        vehicle.drain(clock.t)
+        st = up.status()
+    assert st.link_ok and st.vehicle_heartbeat_age_s == pytest.approx(0.0)  # read this frame
+    assert st.vehicle_global_position is not None and st.vehicle_gps is not None
+    assert st.vehicle_global_position.lat_deg == pytest.approx(47.3977)
+    assert st.vehicle_gps.satellites_visible == 14
+    assert st.vehicle_attitude is not None and st.vehicle_attitude.yaw_rad == pytest.approx(1.5)
+    assert st.vehicle_altitude is not None and st.vehicle_altitude.alt_terrain_m == 55.0
+    assert st.vehicle_time_offset_s == pytest.approx(0.24, abs=1e-3)  # 0.25 ahead, 0.01 later
+    replies = vehicle.of_type("TIMESYNC")
+    assert st.timesync_replies == 1 and len(replies) == 1
+    assert replies[0].ts1 == 123_456_789 and replies[0].get_signed()
+    assert replies[0].tc1 == pytest.approx(clock.wall() * 1e9, rel=1e-9)
+    json.dumps(dataclasses.asdict(st))
+
+
 def test_key_from_environment(vehicle: FakeVehicle, tmp_path: Path) -> None:
     clock = FakeClock()
     cfg = MavlinkSettings(
