@@ -320,10 +320,14 @@ class Uplink:
         with self._lock:
             if self._cfg.arm_on_valid and gate.is_good(guidance):
                 self._gate = gate.arm(self._gate)
+            before = self._gate.run_start_s
             self._gate, self._verdict = gate.observe(
                 self._gate, self._gate_cfg, guidance, now_s, self._link_ok
             )
             state = self._gate
+        if before is None and state.run_start_s is not None:
+            # a new healthy run after a loss: the estimate may jump (ODOMETRY reset_counter)
+            self._odometry_resets += 1
         if self._hb_schedule.due(now_s):
             self._hb_schedule = self._hb_schedule.advance(now_s)
             self._send_all("HEARTBEAT", [encode.encode_heartbeat(self._system_status())])
@@ -539,7 +543,8 @@ class Uplink:
                 armed=self._gate.armed,
                 sending=self._verdict is gate.Verdict.SEND and self._gate.armed,
                 gate_verdict=self._verdict.value,
-                link_ok=self._link_ok,
+                # live, so a stalled pipeline cannot leave a stale "link up" behind
+                link_ok=self._link_ok and hb is not None and now - hb <= self._cfg.link_timeout_s,
                 signing=self._key is not None,
                 vehicle_heartbeat_age_s=None if hb is None else now - hb,
                 unsigned_heartbeat_age_s=None if uhb is None else now - uhb,

@@ -337,6 +337,22 @@ def test_downlink_telemetry_and_timesync(vehicle: FakeVehicle, tmp_path: Path) -
     json.dumps(dataclasses.asdict(st))
 
 
+def test_odometry_reset_counter_steps_after_a_loss(vehicle: FakeVehicle, tmp_path: Path) -> None:
+    clock = FakeClock()
+    cfg = settings_for(vehicle_port(vehicle), tmp_path, profiles=["odometry"], rearm_holdoff_s=0.5)
+    with Uplink(cfg, STATION, clock=clock, wall_clock=clock.wall) as up:
+        fly(up, vehicle, clock, 3.0)
+        first = {m.reset_counter for m in vehicle.of_type("ODOMETRY")}
+        for _ in range(5):  # the track is lost for half a second
+            up.on_output(None, clock.t)
+            clock.advance(0.1)
+        n = len(vehicle.of_type("ODOMETRY"))
+        fly(up, vehicle, clock, 2.0)
+        after = {m.reset_counter for m in vehicle.of_type("ODOMETRY")[n:]}
+    assert len(first) == 1 and len(after) == 1
+    assert after.pop() == (first.pop() + 1) % 256
+
+
 def test_key_from_environment(vehicle: FakeVehicle, tmp_path: Path) -> None:
     clock = FakeClock()
     cfg = MavlinkSettings(
