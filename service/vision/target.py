@@ -62,6 +62,14 @@ class Expectation:
     max_span_ratio: float = 2.0
 
 
+def _ends(pix: FloatArray, d: FloatArray, axis: FloatArray) -> FloatArray:
+    """(2, 2) the two ends of the pixel cloud along axis: the mean of the pixels within
+    half a pixel of the extreme projections."""
+    s = d @ axis
+    lo, hi = float(s.min()), float(s.max())
+    return np.array([pix[s <= lo + 0.5].mean(axis=0), pix[s >= hi - 0.5].mean(axis=0)])
+
+
 def _principal_extremes(pix: FloatArray) -> tuple[FloatArray, float, float]:
     """(N, 2) pixels -> crude tips (2, 2) along the major axis, span and thickness in pixels."""
     mean = pix.mean(axis=0)
@@ -74,22 +82,20 @@ def _principal_extremes(pix: FloatArray) -> tuple[FloatArray, float, float]:
         axis = np.array([1.0, 0.0])
     if axis[0] < 0:
         axis = -axis
-    s = d @ axis
-    tips = np.array([pix[int(np.argmin(s))], pix[int(np.argmax(s))]], dtype=np.float64)
-    # Re-derive the axis from the tips (dihedral wings bend the principal axis away).
+    tips = _ends(pix, d, axis)
+    # Re-derive the axis from the ends (dihedral wings bend the principal axis away).
     e = tips[1] - tips[0]
     n_e = float(np.hypot(e[0], e[1]))
     if n_e > 0:
         e = e / n_e
-        s = d @ e
-        tips = np.array([pix[int(np.argmin(s))], pix[int(np.argmax(s))]], dtype=np.float64)
+        tips = _ends(pix, d, e)
     normal = np.array([-e[1], e[0]])
     t = d @ normal
     span = float(np.hypot(*(tips[1] - tips[0]))) + 1.0
     thickness = float(t.max() - t.min()) + 1.0
     if tips[0, 0] > tips[1, 0]:
         tips = tips[::-1].copy()
-    return tips, span, thickness
+    return np.asarray(tips, dtype=np.float64), span, thickness
 
 
 def _drop_specks(mask: npt.NDArray[np.uint8], min_pixels: int) -> npt.NDArray[np.uint8]:

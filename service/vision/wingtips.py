@@ -35,6 +35,8 @@ FloatArray = npt.NDArray[np.float64]
 OUTER_SAMPLES = 3
 # First sample of the integrated tail, relative to the crude (binary) end point.
 INNER_START = -2
+# The tail starts where the profile falls below this fraction of the plateau.
+SKIRT_FRACTION = 0.85
 # Sampling step along and across the wing, pixels.
 STEP_PX = 0.5
 # Floor on the span sigma: what the model cannot know (PSF asymmetry, compression).
@@ -95,8 +97,20 @@ def refine_tip(
     n_t = len(t)
     sigma_n_row = noise_sigma * math.sqrt(n_t * STEP_PX)  # noise of one profile value
     ps, pv = s[plateau_idx], profile[plateau_idx]
-    tail = s >= INNER_START
-    s0 = INNER_START - 0.5 * STEP_PX
+    _, plateau0 = _edge_from_area(ps, pv, 0.0, 0.0)
+    # Start the tail where the profile is still on the plateau: a blurred (or compressed)
+    # edge has a skirt of several pixels, and a tail that starts inside the skirt biases
+    # the edge outwards. Walk out from the plateau while the profile stays above 85 %
+    # (Walking from the inner end, so a noise dip can only move the start inwards: noisier,
+    # never biased.)
+    start = float(INNER_START)
+    if plateau0 > 0:
+        i = 0
+        while s[i + 1] <= INNER_START and profile[i + 1] >= SKIRT_FRACTION * plateau0:
+            i += 1
+        start = float(s[i])
+    tail = s >= start - 1e-9
+    s0 = start - 0.5 * STEP_PX
     area = STEP_PX * float(profile[tail].sum())
     s_tip, plateau = _edge_from_area(ps, pv, s0, area)
     snr = plateau / max(sigma_n_row, 1e-6)

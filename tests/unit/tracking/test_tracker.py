@@ -1,5 +1,7 @@
 """Track stage: valid only after consistent fixes, invalid at once when the target is lost."""
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from service.tracking.output import CameraFix, TrackStatus
@@ -10,9 +12,11 @@ def _fix(t: float, pos: np.ndarray, sigma: float = 2.0) -> CameraFix:
     return CameraFix(t, pos.astype(float), np.eye(3) * sigma**2, float(np.linalg.norm(pos)), sigma)
 
 
-def _run(tracker: CvTracker, fixes: list[CameraFix | None], dt: float = 1 / 30):
+def _run(
+    tracker: CvTracker, fixes: Sequence[CameraFix | None], dt: float = 1 / 30
+) -> list[TrackState | None]:
     track: TrackState | None = None
-    out = []
+    out: list[TrackState | None] = []
     for i, f in enumerate(fixes):
         track = tracker.advance(track, f, i * dt)
         out.append(track)

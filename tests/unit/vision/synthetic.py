@@ -83,5 +83,6 @@ def sky_with_aircraft(
     if pos_cam_m is not None:
         cov = coverage_image(cam, pos_cam_m, wingspan_m, bank_rad=bank_rad)
         img = img * (1.0 - cov) + aircraft * cov
-    img = img + rng.normal(0.0, noise_sigma, img.shape).astype(np.float32)
-    return np.clip(np.round(img), 0, 255).astype(np.uint8)
+    img = img + np.asarray(rng.normal(0.0, noise_sigma, img.shape), dtype=np.float32)
+    out: npt.NDArray[np.uint8] = np.clip(np.round(img), 0, 255).astype(np.uint8)
+    return out

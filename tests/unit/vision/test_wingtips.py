@@ -5,6 +5,7 @@ import pytest
 
 from calibration.camera_file import CameraIntrinsics
 from service.geometry.wingspan_range import fix_from_measurement, project_wing_tips
+from service.tracking.output import WingspanMeasurement
 from service.vision.foreground import difference, foreground_mask
 from service.vision.target import find_candidates, select_target
 from service.vision.wingtips import measure_wingtips
@@ -16,7 +17,7 @@ B = 8.5
 
 def _measure(
     pos: np.ndarray, *, noise: float, seed: int, bank_rad: float = 0.0, aircraft: float = 90.0
-):
+) -> WingspanMeasurement | None:
     rng = np.random.default_rng(seed)
     bg = sky_with_aircraft(CAM, None, B, rng=rng, noise_sigma=0.0).astype(np.float32)
     img = sky_with_aircraft(
