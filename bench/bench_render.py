@@ -3,6 +3,7 @@ docs/simulator.md (prints figures; with --realism also writes the crops under do
 
     .venv/bin/python bench/bench_render.py              # speed, 720p and FHD
     .venv/bin/python bench/bench_render.py --realism    # contrast, noise, blur + crops
+    .venv/bin/python bench/bench_render.py --realism --scenario low-contrast
 
 CPU time (time.process_time) is reported beside wall time because the machine may be shared;
 OpenCV runs on one thread, so the figure is a one-core figure.
@@ -130,16 +131,17 @@ def _lsf_fwhm(grey: npt.NDArray[np.float64], tr: FrameTruth) -> float:
     return 2.355 * abs(float(p[2]))
 
 
-def realism(write_crops: bool) -> None:
-    sc = make_scenario("approach", seed=1)
+def realism(write_crops: bool, name: str = "approach") -> None:
+    sc = make_scenario(name, seed=1)
     r = Renderer(sc)
     # the same scene without noise or jitter, to measure the blur of the renderer itself
     quiet = Renderer(
         make_scenario(
-            "approach", seed=1, sensor=Sensor(read_noise_dn=0.0, shot_gain_dn=0.0, jitter_px=0.0)
+            name, seed=1, sensor=Sensor(read_noise_dn=0.0, shot_gain_dn=0.0, jitter_px=0.0)
         )
     )
-    print(f"approach seed 1, {r.cam.image_size_wh[0]}x{r.cam.image_size_wh[1]}, "
+    write_crops = write_crops and name == "approach"
+    print(f"{name} seed 1, {r.cam.image_size_wh[0]}x{r.cam.image_size_wh[1]}, "
           f"HFOV {sc.hfov_deg} deg, PSF sigma {sc.sensor.psf_sigma_px} px, visibility "
           f"{sc.lighting.visibility_m / 1000:.0f} km")  # fmt: skip
     print(f"{'range':>6} {'span px':>8} {'wing-sky raw':>13} {'wing-sky mp4':>13} "
@@ -185,10 +187,12 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=60, help="frames spread over the scenario")
     ap.add_argument("--realism", action="store_true", help="contrast / noise / blur checks")
     ap.add_argument("--no-crops", action="store_true", help="with --realism: write no PNGs")
+    ap.add_argument("--scenario", default="approach",
+                    help="with --realism: the scenario (crops only for approach)")  # fmt: skip
     args = ap.parse_args()
     cv2.setNumThreads(1)
     if args.realism:
-        realism(write_crops=not args.no_crops)
+        realism(write_crops=not args.no_crops, name=args.scenario)
         return
     for name in ("approach", "fhd-approach"):
         speed(name, args.frames)
