@@ -466,6 +466,8 @@ class Uplink:
             except Exception as exc:  # robust parsing should not raise; never die on input
                 self._reject(f"parse_error:{type(exc).__name__}")
                 continue
+            if mav.buf_len() > 0:  # a torn frame at the end of the datagram
+                self._reject("incomplete_frame")
             for msg in msgs:
                 self._handle(link, msg, now_s)
         _reset_parser(mav)

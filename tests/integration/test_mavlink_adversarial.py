@@ -70,8 +70,8 @@ def test_hostile_frames_never_accepted(tmp_path: Path) -> None:
     with Uplink(cfg, STATION, clock=clock, wall_clock=clock.wall) as up:
 
         def pump(frames: list[bytes]) -> None:
-            for i in range(0, len(frames), 200):
-                for f in frames[i : i + 200]:
+            for i in range(0, len(frames), 100):
+                for f in frames[i : i + 100]:
                     attacker.sendto(f, dest)
                 up.on_output(None, clock.t)
                 clock.advance(0.001)
@@ -113,7 +113,9 @@ def test_hostile_frames_never_accepted(tmp_path: Path) -> None:
         assert round(st.vehicle_global_position.lat_deg * 1e7) == GENUINE_LAT_E7
         assert st.vehicle_attitude is None
         rejected = sum(st.incoming_rejected.values())
-        assert rejected >= 3 * N // 2, st.incoming_rejected  # most reached the parser
+        print("incoming_rejected", st.incoming_rejected, "accepted", st.incoming_accepted)
+        # every hostile datagram was seen and refused (a torn one may also yield a BAD_DATA)
+        assert rejected >= 4 * N, st.incoming_rejected
         # the unsigned heartbeats were seen (display only) but did not make a vehicle link
         assert st.unsigned_heartbeat_age_s is not None
 
