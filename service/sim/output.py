@@ -7,6 +7,7 @@ DIR/truth.csv      one row per frame, TRUTH_COLUMNS (camera frame x right, y dow
 DIR/scenario.json  every parameter of the run
 DIR/gps.csv        the aircraft's GPS receiver log (service.sim.gps)
 DIR/flight.tlog    the same fixes as MAVLink GLOBAL_POSITION_INT
+DIR/birds.csv      (scenarios with birds) frame, bird, x_m, y_m, z_m, u_px, v_px per bird drawn
 """
 
 from __future__ import annotations
@@ -133,6 +134,7 @@ def simulate_to_dir(
     render_s = 0.0
     first = last = None
     visible = 0
+    bird_rows: list[list[str]] = []
     try:
         with (out / "truth.csv").open("w", newline="", encoding="utf-8") as fh:
             wr = csv.writer(fh)
@@ -143,6 +145,9 @@ def simulate_to_dir(
                 render_s += time.perf_counter() - t0
                 writer.write(img)
                 wr.writerow(truth_row(tr))
+                for k, pos, uv in renderer.birds_in_view(i):
+                    bird_rows.append([str(i), str(k), *(f"{v:.3f}" for v in pos),
+                                      f"{uv[0]:.2f}", f"{uv[1]:.2f}"])  # fmt: skip
                 visible += int(tr.visible)
                 first = tr if first is None else first
                 last = tr
@@ -150,6 +155,11 @@ def simulate_to_dir(
                     log.info("frame %d/%d range %.0f m", i, n, tr.range_m)
     finally:
         writer.release()
+    if sc.birds:
+        with (out / "birds.csv").open("w", newline="", encoding="utf-8") as fh:
+            wr = csv.writer(fh)
+            wr.writerow(["frame", "bird", "x_m", "y_m", "z_m", "u_px", "v_px"])
+            wr.writerows(bird_rows)
     duration = (n - 1) / sc.fps
     gps = simulate_gps(sc, renderer.station, duration)
     write_gps_csv(out / "gps.csv", gps)

@@ -303,6 +303,30 @@ class Renderer:
         roi *= (1 - cov)[..., None]
         roi += col
 
+    def bird_position(
+        self, t_s: float, path: tuple[float, float, float, float, float]
+    ) -> FloatArray | None:
+        """(3,) camera-frame position of a bird at t_s, or None when it is not in the scene."""
+        t0, depth, el, side, speed = path
+        dt = t_s - t0
+        if dt < 0 or dt > 40:
+            return None
+        half_w = depth * math.tan(math.radians(self.sc.hfov_deg / 2)) * 1.1
+        x = side * (-half_w + speed * dt)
+        if abs(x) > half_w:
+            return None
+        return np.array([x, el * depth, depth])
+
+    def birds_in_view(self, frame: int) -> list[tuple[int, FloatArray, FloatArray]]:
+        """Birds drawn in `frame`: (index, camera-frame position (3,), pixel (2,))."""
+        t_s = frame / self.sc.fps
+        out = []
+        for k, path in enumerate(self._birds):
+            pos = self.bird_position(t_s, path)
+            if pos is not None:
+                out.append((k, pos, project_points(self.cam, pos[None, :])[0]))
+        return out
+
     def _draw_bird(
         self,
         scene: F32Array,
@@ -312,15 +336,11 @@ class Renderer:
         jitter: tuple[float, float],
     ) -> None:
         """Bird k: enters at time t0, depth m, elevation slope el, from side, speed m/s."""
-        t0, depth, el, side, speed = path
-        dt = t_s - t0
-        if dt < 0 or dt > 40:
+        pos = self.bird_position(t_s, path)
+        if pos is None:
             return
-        half_w = depth * math.tan(math.radians(self.sc.hfov_deg / 2)) * 1.1
-        x = side * (-half_w + speed * dt)
-        if abs(x) > half_w:
-            return
-        pos = np.array([x, el * depth, depth])
+        dt = t_s - path[0]
+        side = path[3]
         flap = 0.5 * math.sin(2 * math.pi * 3.5 * dt + k)
         # body x along the flight direction, body z (down) along camera y (down)
         r = np.column_stack([[side, 0.0, 0.0], [0.0, 0.0, -side], [0.0, 1.0, 0.0]])

@@ -82,3 +82,22 @@ def test_noise_has_the_configured_level() -> None:
     level = float(a[20:80, 600:700].mean())
     want = np.sqrt(r.sc.sensor.read_noise_dn**2 + r.sc.sensor.shot_gain_dn * level)
     assert patch.std() == pytest.approx(want, rel=0.15)
+
+
+def test_birds_are_drawn_where_reported() -> None:
+    r = Renderer(make_scenario("distractors", seed=2, sensor=QUIET))
+    t0 = min(p[0] for p in r._birds)
+    frame = round((t0 + 1.5) * r.sc.fps)
+    seen = r.birds_in_view(frame)
+    assert seen, "a bird should be crossing 1.5 s after it enters"
+    img, _ = r.render(frame)
+    grey = img.astype(float).mean(axis=2)
+    checked = 0
+    for _, pos, (u, v) in seen:
+        iu, iv = round(u), round(v)
+        if 10 <= iu < grey.shape[1] - 10 and 10 <= iv < grey.shape[0] - 10:
+            bird = grey[iv - 1 : iv + 2, iu - 1 : iu + 2].min()
+            around = np.median(grey[iv - 10 : iv - 6, iu - 3 : iu + 4])
+            assert around - bird > 20, (pos, u, v)
+            checked += 1
+    assert checked >= 1
