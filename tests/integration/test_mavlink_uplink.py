@@ -448,7 +448,8 @@ def test_twenty_restarts_never_sign_lower(vehicle: FakeVehicle, tmp_path: Path) 
 
 
 def main() -> int:
-    """Real-time 20 s approach at 30 fps, all profiles: prints rates, latency, sample fields."""
+    """Real-time 20 s approach at 30 fps, all profiles: prints rates, the uplink's share of the
+    capture -> send latency, and one sample of every message as the vehicle decoded it."""
     v = FakeVehicle(free_udp_port())
     with tempfile.TemporaryDirectory() as d:
         profiles = [
@@ -467,9 +468,10 @@ def main() -> int:
                 if now >= next_hb:
                     v.heartbeat()
                     next_hb = now + 1.0
-                # an exposure 30 ms ago; the approach restarted at 1500 m
+                # guidance stamped at the call: the latency printed is the uplink's own share
+                # (gate, encoding, signing, sendto) of capture -> send
                 g = guidance_at(100.0 + (now - t_start), seq)
-                g = dataclasses.replace(g, t_capture_s=now - 0.03)
+                g = dataclasses.replace(g, t_capture_s=time.monotonic())
                 up.on_output(g, time.monotonic())
                 v.drain(time.monotonic())
                 seq += 1
