@@ -31,6 +31,9 @@ def register(subparsers: Any) -> None:
                         "projects inside the image as visible")  # fmt: skip
     p.add_argument("--clock-offset", type=float, default=None, metavar="S",
                    help="GPS clock minus image clock, seconds (default: estimated)")  # fmt: skip
+    p.add_argument("--measurements", action="store_true",
+                   help="score the raw per-frame measurements (meas_x_m, meas_y_m, meas_z_m, "
+                        "meas_range_m) instead of the filtered track")  # fmt: skip
     p.add_argument("--out", required=True, type=Path, help="output folder for plots and CSV")
     p.add_argument("--json", type=Path, default=None, metavar="FILE",
                    help='also write {"bands": {...}} to FILE')  # fmt: skip
@@ -38,7 +41,14 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    ev = evaluate(args.track, args.truth, args.camera_pose, args.clock_offset, args.camera)
+    ev = evaluate(
+        args.track,
+        args.truth,
+        pose_path=args.camera_pose,
+        clock_offset_s=args.clock_offset,
+        camera_path=args.camera,
+        measurements=args.measurements,
+    )
     write_outputs(ev, args.out, args.json, title=args.track.stem)
     if ev.offset_estimate is not None:
         e = ev.offset_estimate

@@ -28,6 +28,7 @@ IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 
 TRACK_COLUMNS = ("frame", "time_s", "valid", "range_m", "x_m", "y_m", "z_m")
+MEAS_COLUMNS = ("meas_x_m", "meas_y_m", "meas_z_m", "meas_range_m")
 TRUTH_COLUMNS = ("frame", "time_s", "x_m", "y_m", "z_m", "range_m", "visible")
 GPS_COLUMNS = ("time_s", "lat_deg", "lon_deg")
 TRUE_WORDS = {"1", "true", "yes", "y", "t"}
@@ -109,11 +110,16 @@ def _flag(v: str) -> bool:
     return v.strip().lower() in TRUE_WORDS
 
 
-def load_track(path: Path) -> Track:
+def load_track(path: Path, measurements: bool = False) -> Track:
+    """The track's filtered positions (valid rows only), or with `measurements` the raw
+    per-frame measurements (columns meas_x_m, meas_y_m, meas_z_m, meas_range_m; a row counts
+    when all three are present, whatever `valid` says)."""
     cols, rows = _read_csv(path, "track CSV")
-    _require(cols, TRACK_COLUMNS, path, "track CSV")
+    need = TRACK_COLUMNS + (MEAS_COLUMNS if measurements else ())
+    _require(cols, need, path, "track CSV")
     if not rows:
         raise InputError(f"track CSV {path} has no rows")
+    px = "meas_" if measurements else ""
     n = len(rows)
     frame = np.empty(n, np.int64)
     t = np.empty(n)
@@ -124,9 +130,10 @@ def load_track(path: Path) -> Track:
         line = i + 2
         frame[i] = _int(r["frame"], path, "frame", line)
         t[i] = _num(r["time_s"], path, "time_s", line)
-        pos[i] = [_num(r[c], path, c, line) for c in ("x_m", "y_m", "z_m")]
-        rng[i] = _num(r["range_m"], path, "range_m", line)
-        valid[i] = _flag(r["valid"]) and bool(np.all(np.isfinite(pos[i])))
+        pos[i] = [_num(r[px + c], path, px + c, line) for c in ("x_m", "y_m", "z_m")]
+        rng[i] = _num(r[px + "range_m"], path, px + "range_m", line)
+        finite = bool(np.all(np.isfinite(pos[i])))
+        valid[i] = finite if measurements else (_flag(r["valid"]) and finite)
     if not np.all(np.isfinite(t)):
         raise InputError(f"track CSV {path}: every row needs a time_s")
     # a missing range cell falls back to the norm of the position

@@ -39,11 +39,13 @@ class Evaluation:
 def evaluate(
     track_path: Path,
     truth_path: Path,
+    *,
     pose_path: Path | None = None,
     clock_offset_s: float | None = None,
     camera_path: Path | None = None,
+    measurements: bool = False,
 ) -> Evaluation:
-    track = load_track(track_path)
+    track = load_track(track_path, measurements)
     truth = load_truth(truth_path)
     if isinstance(truth, FrameTruth):
         if clock_offset_s is not None:

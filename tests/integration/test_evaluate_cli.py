@@ -37,30 +37,25 @@ def _rows(path: Path) -> list[dict[str, str]]:
 @pytest.fixture(scope="module")
 def track_csv(run_dir: Path) -> Path:
     """A fabricated track: truth scaled by SCALE plus 0.5 % noise, valid when visible,
-    one frame in 20 missing."""
+    one frame in 20 missing; raw measurements 5 % long on every frame."""
     rng = np.random.default_rng(9)
     path = run_dir / "track.csv"
     with path.open("w", newline="", encoding="utf-8") as fh:
         wr = csv.writer(fh)
-        wr.writerow(["frame", "time_s", "valid", "range_m", "x_m", "y_m", "z_m", "status"])
+        wr.writerow(["frame", "time_s", "valid", "range_m", "x_m", "y_m", "z_m", "status",
+                     "meas_x_m", "meas_y_m", "meas_z_m", "meas_range_m"])  # fmt: skip
         for r in _rows(run_dir / "truth.csv"):
             f = int(r["frame"])
             ok = r["visible"] == "1" and f % 20 != 3
+            q = np.array([float(r[k]) for k in ("x_m", "y_m", "z_m")]) * 1.05
+            meas = [*(f"{v:.3f}" for v in q), f"{np.linalg.norm(q):.3f}"]
             if not ok:
-                wr.writerow([f, r["time_s"], 0, "", "", "", "", "searching"])
+                wr.writerow([f, r["time_s"], 0, "", "", "", "", "searching", *meas])
                 continue
             p = np.array([float(r[k]) for k in ("x_m", "y_m", "z_m")]) * SCALE
             p *= 1 + rng.normal(0, 0.005)
-            wr.writerow(
-                [
-                    f,
-                    r["time_s"],
-                    1,
-                    f"{np.linalg.norm(p):.3f}",
-                    *(f"{v:.3f}" for v in p),
-                    "confirmed",
-                ]
-            )
+            pos = [f"{v:.3f}" for v in p]
+            wr.writerow([f, r["time_s"], 1, f"{np.linalg.norm(p):.3f}", *pos, "confirmed", *meas])
     return path
 
 
@@ -144,6 +139,32 @@ def test_gps_truth_with_estimated_clock_offset(
     # GPS truth adds ~1.5 m horizontal error: the 1 % scale still dominates far out
     assert b["all"]["range_mean_abs_pct"] == pytest.approx(1.0, abs=0.4)
     assert b["<300"]["n_visible"] > 0
+
+
+def test_measurements_option_scores_the_raw_columns(
+    run_dir: Path, track_csv: Path, tmp_path: Path
+) -> None:
+    js = tmp_path / "m.json"
+    assert (
+        main(
+            [
+                "evaluate",
+                "--track",
+                str(track_csv),
+                "--truth",
+                str(run_dir / "truth.csv"),
+                "--measurements",
+                "--out",
+                str(tmp_path / "ev"),
+                "--json",
+                str(js),
+            ]
+        )
+        == 0
+    )
+    b = json.loads(js.read_text(encoding="utf-8"))["bands"]["all"]
+    assert b["detection_rate"] == 1.0
+    assert b["range_mean_abs_pct"] == pytest.approx(5.0, abs=0.05)
 
 
 def test_given_clock_offset_is_used(run_dir: Path, track_csv: Path, tmp_path: Path) -> None:

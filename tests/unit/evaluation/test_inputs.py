@@ -123,3 +123,13 @@ def test_bad_tlogs(tmp_path: Path) -> None:
     one = _tlog(tmp_path / "one.tlog", [(1000, 351795000, 1289382000, 5000)])
     with pytest.raises(InputError, match="1 usable position fixes, need >= 2"):
         load_tlog(one)
+
+
+def test_measurement_columns(tmp_path: Path) -> None:
+    head = TRACK_HEAD.strip() + ",meas_x_m,meas_y_m,meas_z_m,meas_range_m\n"
+    p = _write(tmp_path, "t.csv", head + "0,0.0,0,,,,,3,4,0,5\n1,0.1,1,1,1,1,1,,,,\n")
+    tr = load_track(p, measurements=True)
+    assert list(tr.valid) == [True, False]  # a measurement counts whatever `valid` says
+    assert tr.pos_m[0] == pytest.approx([3, 4, 0]) and tr.range_m[0] == 5
+    with pytest.raises(InputError, match=r"missing column\(s\) meas_x_m"):
+        load_track(_write(tmp_path, "u.csv", TRACK_HEAD + "0,0,1,1,1,1,1\n"), measurements=True)
