@@ -102,12 +102,6 @@ class _Link:
     conn: Any  # pymavlink mavfile
 
 
-@dataclass(frozen=True, slots=True)
-class _Sample:
-    t_s: float
-    value: float
-
-
 class Uplink:
     """Guidance uplink and telemetry downlink over one or more mavutil links.
 
@@ -163,6 +157,7 @@ class Uplink:
         self._link_losses = 0
         self._timesync_replies = 0
         self._odometry_resets = 0
+        self._persist_errors = 0
         self._t0_s: float | None = None
         self._tx_floor = 0
         self._tx_reserved = 0
@@ -203,7 +198,12 @@ class Uplink:
         try:
             if self._key is not None and self._ts_path is not None and self._tx_reserved:
                 # Nothing is signed after this point: the reservation can shrink to what was used.
-                self._save_signing_state(self._tx_floor + 1)
+                used = max(
+                    [self._tx_floor, *(int(k.conn.mav.signing.timestamp) for k in self._links)]
+                )
+                self._save_signing_state(used + 1)
+        except OSError as exc:
+            self._persist_failed(exc)
         finally:
             for link in self._links:
                 with contextlib.suppress(Exception):
@@ -267,7 +267,13 @@ class Uplink:
         elif self._ts_path is None:
             log.warning("mavlink: no signing timestamp file; restarts rely on the UTC clock")
         self._tx_floor = start_timestamp(record, self._wall())
-        self._reserve()
+        try:
+            self._reserve()
+        except OSError as exc:
+            raise InputError(
+                f"signing timestamp file {self._ts_path}: cannot write it ({exc.strerror}); "
+                "set mavlink.signing_timestamp_file to a writable path"
+            ) from exc
 
     def _lease_ticks(self) -> int:
         return int((self._cfg.signing_timestamp_save_s + LEASE_MARGIN_S) * TICKS_PER_S)
@@ -278,8 +284,9 @@ class Uplink:
         self._next_save_s = self._clock() + self._cfg.signing_timestamp_save_s
 
     def _save_signing_state(self, reserved: int) -> None:
-        self._tx_reserved = reserved
+        """Persist the reservation (raises OSError; the reservation counts once written)."""
         if self._ts_path is None:
+            self._tx_reserved = reserved
             return
         rx: dict[str, int] = {stream_name(k): v for k, v in self._rx_restored.items()}
         for link in self._links:
@@ -287,6 +294,7 @@ class Uplink:
                 name = stream_name(k)
                 rx[name] = max(rx.get(name, 0), int(v))
         _atomic_write(self._ts_path, SigningRecord(tx_reserved=reserved, rx=rx).to_json())
+        self._tx_reserved = reserved
 
     def _prepare_sign(self, conn: Any) -> None:
         """Bring this link's outgoing timestamp up to the shared floor and to UTC."""
@@ -296,7 +304,10 @@ class Uplink:
         ts = max(int(s.timestamp), self._tx_floor, ticks_from_unix(self._wall()))
         if ts + 16 >= self._tx_reserved:
             self._tx_floor = ts
-            self._reserve()
+            try:
+                self._reserve()
+            except OSError as exc:
+                self._persist_failed(exc)
         s.timestamp = ts
 
     # ----------------------------------------------------------------- control (any thread)
@@ -337,10 +348,31 @@ class Uplink:
             if self._try_send(profile, guidance, state):
                 self._schedules[profile] = sched.advance(now_s)
         if self._key is not None and now_s >= self._next_save_s:
+            self._periodic_save()
+
+    def _periodic_save(self) -> None:
+        """Extend the persisted reservation (every signing_timestamp_save_s)."""
+        try:
             self._tx_floor = max(
                 self._tx_floor, *(int(lk.conn.mav.signing.timestamp) for lk in self._links), 0
             )
             self._reserve()
+        except OSError as exc:
+            self._persist_failed(exc)
+
+    def _persist_failed(self, exc: OSError) -> None:
+        """Keep signing (guidance matters more), but say so: after a restart with a clock
+        that went backwards, timestamps could then repeat."""
+        self._persist_errors += 1
+        self._tx_reserved = max(self._tx_reserved, self._tx_floor + self._lease_ticks())
+        self._next_save_s = self._clock() + self._cfg.signing_timestamp_save_s
+        if self._persist_errors <= 3 or self._persist_errors % 100 == 0:
+            log.error(
+                "mavlink: cannot persist the signing timestamp to %s (%s), %d failures",
+                self._ts_path,
+                exc.strerror,
+                self._persist_errors,
+            )
 
     def _system_status(self) -> int:
         if not self._gate.armed:
@@ -565,6 +597,7 @@ class Uplink:
                 vehicle_altitude=v.altitude,
                 vehicle_time_offset_s=v.time_offset_s,
                 timesync_replies=self._timesync_replies,
+                signing_persist_errors=self._persist_errors,
                 links=tuple(self._cfg.urls),
             )
 

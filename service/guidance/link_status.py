@@ -89,4 +89,5 @@ class UplinkStatus:
     vehicle_altitude: VehicleAltitude | None = None
     vehicle_time_offset_s: float | None = None
     timesync_replies: int = 0
+    signing_persist_errors: int = 0  # failed writes of the signing timestamp file
     links: tuple[str, ...] = ()

@@ -353,6 +353,29 @@ def test_odometry_reset_counter_steps_after_a_loss(vehicle: FakeVehicle, tmp_pat
     assert after.pop() == (first.pop() + 1) % 256
 
 
+def test_lost_timestamp_file_keeps_signing_and_says_so(
+    vehicle: FakeVehicle, tmp_path: Path
+) -> None:
+    clock = FakeClock()
+    ts_dir = tmp_path / "state"
+    ts_dir.mkdir()
+    cfg = settings_for(
+        vehicle_port(vehicle),
+        tmp_path,
+        signing_timestamp_file=ts_dir / "ts.json",
+        signing_timestamp_save_s=1.0,
+    )
+    with Uplink(cfg, STATION, clock=clock, wall_clock=clock.wall) as up:
+        fly(up, vehicle, clock, 3.0)
+        (ts_dir / "ts.json").unlink()
+        ts_dir.rmdir()  # the disk went away
+        n = len(vehicle.of_type("GPS_INPUT"))
+        fly(up, vehicle, clock, 3.0)
+        st = up.status()
+    assert len(vehicle.of_type("GPS_INPUT")) > n and st.signing_persist_errors >= 2
+    assert all(m.get_signed() for _, m in vehicle.received)
+
+
 def test_key_from_environment(vehicle: FakeVehicle, tmp_path: Path) -> None:
     clock = FakeClock()
     cfg = MavlinkSettings(
@@ -376,6 +399,7 @@ def test_key_from_environment(vehicle: FakeVehicle, tmp_path: Path) -> None:
         ("port_in_use", InputError, "cannot be opened"),
         ("no_serial", InputError, "cannot be opened"),
         ("bad_timestamp_file", InputError, "signing timestamp file"),
+        ("unwritable_timestamp_file", InputError, "cannot write it"),
     ],
 )
 def test_bad_setup_errors(tmp_path: Path, setup: str, error: type[Exception], match: str) -> None:
@@ -394,6 +418,8 @@ def test_bad_setup_errors(tmp_path: Path, setup: str, error: type[Exception], ma
         kw["urls"] = [f"udpin:127.0.0.1:{busy.getsockname()[1]}"]
     elif setup == "no_serial":
         kw["urls"] = ["/dev/ttyNOSUCH0:57600"]
+    elif setup == "unwritable_timestamp_file":
+        kw["signing_timestamp_file"] = tmp_path / "no-such-dir" / "ts.json"
     elif setup == "bad_timestamp_file":
         (tmp_path / "k.timestamp").write_text("{garbage", encoding="utf-8")
     with pytest.raises(error, match=match) as exc, Uplink(MavlinkSettings(**kw), STATION, env={}):
