@@ -264,7 +264,7 @@ def trajectory_length_m(sc: Scenario) -> float:
 
 def state_at(sc: Scenario, t_s: float) -> AircraftState:
     """The aircraft at time t_s after the start of the run."""
-    x0, x1 = _x_limits(sc)
+    x0, _ = _x_limits(sc)
     slope = sc.glide_path_deg if sc.kind == "approach" else sc.climb_deg
     vx = sc.speed_mps * math.cos(math.radians(slope))
     x = x0 + vx * t_s
@@ -282,5 +282,4 @@ def state_at(sc: Scenario, t_s: float) -> AircraftState:
     heading = (track_deg + sc.crab_deg) % 360.0
     bank = sc.bank_deg + _wander(sc, 3, t_s, sc.bank_amplitude_deg, (5.0, 3.1, 7.7))
     pitch = sc.pitch_deg + _wander(sc, 4, t_s, 0.5, (4.3, 6.1))
-    _ = x1
     return AircraftState(t_s, np.array([x, y, z]), vel, heading, pitch, bank)
