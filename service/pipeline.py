@@ -60,9 +60,11 @@ class ChainConfig:
     min_range_m / max_range_m: plausible ranges (bound the span in pixels while searching);
     gate_scale / gate_margin_px: gated search window half size = scale * predicted span +
     margin; keep_margin_px: margin of the frozen background box around the target;
-    min_quality: measurements below are not used as fixes; reinit_after_s: without a
-    confirmed track for this long, the background is re-initialised; tracker_gate_hits: fixes a
-    track needs before the search is confined to its gate; tracker: the track stage.
+    min_quality: measurements below are not used as fixes; span_noise_floor_px: added in
+    quadrature to the span sigma (compression and shake; ~1 px measured on mp4v video);
+    reinit_after_s: without a confirmed track for this long, the background is re-initialised;
+    tracker_gate_hits: fixes a track needs before the search is confined to its gate;
+    tracker: the track stage.
     """
 
     wingspan_m: float
@@ -86,6 +88,7 @@ class ChainConfig:
     span_slack_px: float = 3.0
     max_search_span_frac: float = 0.5
     min_quality: float = 0.05
+    span_noise_floor_px: float = 1.0
     reinit_after_s: float = 1.5
     tracker_gate_hits: int = 5
     tracker: TrackStage = field(default_factory=CvTracker)
@@ -243,7 +246,9 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     meas = measure_wingtips(diff, (x0, y0), target, sigma)
     if meas is None or meas.quality < cfg.min_quality:
         return target, None, noise
-    return target, meas, noise
+    # The white-noise model misses what compression and mast shake add frame to frame.
+    sigma_span = math.hypot(meas.sigma_span_px, cfg.span_noise_floor_px)
+    return target, replace(meas, sigma_span_px=sigma_span), noise
 
 
 def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
