@@ -1,0 +1,340 @@
+"""The approach filter: an EKF over time for monocular wingspan ranging (issue 4).
+
+State: camera-frame position and velocity x = [px, py, pz, vx, vy, vz] (m, m/s), P (6, 6),
+so the pipeline and every consumer read it like `CvTracker`'s. The measurement is not the
+Cartesian fix but what the camera really measures, in coordinates where its noise is
+Gaussian and does not grow with range:
+
+    z = h(x) = [px / pz, py / pz, 1 / |p|]     (two image-plane bearings, inverse range)
+
+Paper B's range R = b / (2 tan(theta / 2)) (eq. (8) in SEEDS.md's digest) makes 1 / R linear
+in the subtended angle, so span noise maps to a constant sigma_rho = sigma_R / R^2 (the
+"range noise proportional to R^2" of paper B section 3.3) and the update is unbiased at long
+range, where a Cartesian update on R itself would be skewed by 1 / span. The measurement
+covariance is the fix covariance carried through the Jacobian of h (first order).
+
+Process model fitted to an aircraft on approach: nearly constant velocity with white
+acceleration, small along the line of sight (speed is held on final) and larger across it
+(turbulence and pilot corrections move the path sideways and up and down), see
+`process_noise`. Time comes from timestamps only.
+
+Track management: searching (no track) -> tentative (first fix) -> confirmed after
+`confirm_hits` consecutive gated fixes -> coasting on the first frame without a gated fix
+(invalid at once) -> lost after `max_coast_s` (kept `lost_keep_s` so a fix near its
+prediction re-acquires it with its velocity) -> dropped. A fix whose squared Mahalanobis
+distance exceeds `gate_chi2` is rejected; `max_rejects` rejections in a row restart the track
+on the new fixes. A fix identical to the previous one (a frozen frame) or one that does not
+advance the clock is treated as no fix.
+
+Heading compensation (service.tracking.heading) scales each fix by cos(psi) from the
+track's velocity before the update, once the track is confirmed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from service.tracking.heading import UP_CAM, compensate_fix, heading_correction
+from service.tracking.kalman import FloatArray, transition
+from service.tracking.output import CameraFix, TrackStatus
+from service.tracking.tracker import CHI2_3DOF_999, Prediction, TrackState
+
+
+@dataclass(frozen=True, slots=True)
+class FilterTrack(TrackState):
+    """TrackState plus what the approach filter and the integrity monitor need.
+
+    streak: consecutive gated fixes; started_t_s: when this track began (one id per track,
+    the smoother's segment key); last_fix_pos_m: (3,) previous fix position (frozen-frame
+    test); nis_avg: exponentially averaged normalised innovation squared (3 = consistent);
+    lost_since_s: when it went lost (None otherwise); yaw_rel_los_rad: the heading
+    correction's yaw last applied (None = not applied); heading_factor: its cos(psi).
+    """
+
+    streak: int = 0
+    started_t_s: float = 0.0
+    last_fix_pos_m: FloatArray | None = None
+    nis_avg: float = 3.0
+    lost_since_s: float | None = None
+    yaw_rel_los_rad: float | None = None
+    heading_factor: float = 1.0
+    n_updates: int = 0
+
+
+def measurement(pos_cam_m: FloatArray) -> FloatArray:
+    """h(p) = [px / pz, py / pz, 1 / |p|] (3,)."""
+    px, py, pz = (float(v) for v in pos_cam_m)
+    return np.array([px / pz, py / pz, 1.0 / math.sqrt(px * px + py * py + pz * pz)])
+
+
+def measurement_jacobian(pos_cam_m: FloatArray) -> FloatArray:
+    """dh/dp (3, 3) at p (pz > 0)."""
+    px, py, pz = (float(v) for v in pos_cam_m)
+    r = math.sqrt(px * px + py * py + pz * pz)
+    r3 = r**3
+    return np.array(
+        [
+            [1.0 / pz, 0.0, -px / pz**2],
+            [0.0, 1.0 / pz, -py / pz**2],
+            [-px / r3, -py / r3, -pz / r3],
+        ]
+    )
+
+
+def process_noise(
+    dt_s: float, pos_cam_m: FloatArray, q_along_m2ps3: float, q_cross_m2ps3: float
+) -> FloatArray:
+    """(6, 6) white-acceleration noise, PSD q_along along the line of sight, q_cross across.
+
+    Blocks [[dt^3/3 A, dt^2/2 A], [dt^2/2 A, dt A]] with A = q_along uu' + q_cross (I - uu').
+    """
+    p = np.asarray(pos_cam_m, dtype=np.float64)
+    n = float(np.linalg.norm(p))
+    u = p / n if n > 0 else np.array([0.0, 0.0, 1.0])
+    uu = np.outer(u, u)
+    a = q_along_m2ps3 * uu + q_cross_m2ps3 * (np.eye(3) - uu)
+    q = np.zeros((6, 6))
+    q[:3, :3] = a * dt_s**3 / 3.0
+    q[:3, 3:] = a * dt_s**2 / 2.0
+    q[3:, :3] = a * dt_s**2 / 2.0
+    q[3:, 3:] = a * dt_s
+    return q
+
+
+def _finite_fix(fix: CameraFix | None) -> CameraFix | None:
+    """The fix if it is usable (finite, in front of the camera, positive range and sigma)."""
+    if fix is None:
+        return None
+    p, c = np.asarray(fix.pos_cam_m), np.asarray(fix.cov_cam_m2)
+    if p.shape != (3,) or c.shape != (3, 3):
+        return None
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(c))):
+        return None
+    if not (p[2] > 1.0 and math.isfinite(fix.range_m) and fix.range_m > 0.0):
+        return None
+    if not (math.isfinite(fix.sigma_range_m) and fix.sigma_range_m > 0.0):
+        return None
+    if fix.sigma_range_m > 10.0 * fix.range_m:
+        return None  # sub-pixel span: carries no range information
+    return fix
+
+
+@dataclass(frozen=True, slots=True)
+class ApproachFilter:
+    """The issue-4 track stage (implements `TrackStage`).
+
+    q_along_m2ps3 / q_cross_m2ps3: acceleration PSD along / across the line of sight;
+    init_vel_sigma_mps: velocity 1-sigma of a new track; confirm_hits: consecutive gated
+    fixes to confirm; reconfirm_hits: after coasting; max_coast_s: coasting time before
+    lost; lost_keep_s: how long a lost track is kept for re-acquisition; tentative_misses:
+    frames without a fix that drop a tentative track; gate_chi2: gate on the squared
+    Mahalanobis distance (3 dof); max_rejects: consecutive rejected fixes that restart the
+    track; meas_sigma_scale: multiplies the fix's 1-sigma (vision's sigma calibration);
+    heading: apply the heading correction; crab_rad / crab_sigma_rad: assumed crab and its
+    allowance; nis_alpha: weight of the newest NIS in its running average.
+    """
+
+    q_along_m2ps3: float = 0.05
+    q_cross_m2ps3: float = 2.0
+    init_vel_sigma_mps: float = 60.0
+    confirm_hits: int = 5
+    reconfirm_hits: int = 2
+    max_coast_s: float = 1.0
+    lost_keep_s: float = 4.0
+    tentative_misses: int = 3
+    gate_chi2: float = CHI2_3DOF_999
+    max_rejects: int = 5
+    meas_sigma_scale: float = 1.0
+    heading: bool = True
+    crab_rad: float = 0.0
+    crab_sigma_rad: float = 0.0
+    nis_alpha: float = 0.05
+    up_cam: tuple[float, float, float] = (float(UP_CAM[0]), float(UP_CAM[1]), float(UP_CAM[2]))
+
+    # -- TrackStage -------------------------------------------------------------------------
+
+    def predict(self, track: TrackState, t_s: float) -> Prediction:
+        x, p = self._predict(track, t_s)
+        return Prediction(x[:3].copy(), p[:3, :3].copy())
+
+    def advance(
+        self, track: TrackState | None, fix: CameraFix | None, t_s: float
+    ) -> TrackState | None:
+        """The track at t_s given this frame's fix (None = nothing measured)."""
+        fix = _finite_fix(fix)
+        if not math.isfinite(t_s):
+            return track
+        if track is None:
+            return None if fix is None else self.start(fix, t_s)
+        ft = track if isinstance(track, FilterTrack) else self._adopt(track)
+        if t_s <= ft.t_s or (
+            fix is not None
+            and ft.last_fix_pos_m is not None
+            and np.array_equal(fix.pos_cam_m, ft.last_fix_pos_m)
+        ):
+            # The clock did not advance or the frame repeats the last one: nothing new seen.
+            fix = None
+        x, p = self._predict(ft, t_s)
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(p)) and x[2] > 1.0):
+            return None if fix is None else self.start(fix, t_s)
+        if fix is not None:
+            updated = self._try_update(ft, x, p, fix, t_s)
+            if updated is not None:
+                return updated
+            if ft.status in (TrackStatus.TENTATIVE, TrackStatus.LOST) or (
+                ft.rejected_in_row + 1 >= self.max_rejects
+            ):
+                return self.start(fix, t_s)
+        return self._miss(ft, x, p, t_s, rejected=fix is not None)
+
+    # -- pieces -----------------------------------------------------------------------------
+
+    def start(self, fix: CameraFix, t_s: float) -> FilterTrack:
+        """A tentative track on one fix, at rest with a wide velocity prior."""
+        x = np.concatenate([fix.pos_cam_m, np.zeros(3)])
+        p = np.zeros((6, 6))
+        p[:3, :3] = fix.cov_cam_m2 * self.meas_sigma_scale**2
+        p[3:, 3:] = np.eye(3) * self.init_vel_sigma_mps**2
+        status = TrackStatus.CONFIRMED if self.confirm_hits <= 1 else TrackStatus.TENTATIVE
+        return FilterTrack(
+            x, p, t_s, status, 1, 0, t_s, 0,
+            streak=1, started_t_s=t_s, last_fix_pos_m=fix.pos_cam_m.copy(), n_updates=1,
+        )  # fmt: skip
+
+    def _adopt(self, track: TrackState) -> FilterTrack:
+        return FilterTrack(
+            track.x, track.p, track.t_s, track.status, track.hits, track.misses,
+            track.last_fix_t_s, track.rejected_in_row, streak=track.hits,
+            started_t_s=track.t_s,
+        )  # fmt: skip
+
+    def _predict(self, track: TrackState, t_s: float) -> tuple[FloatArray, FloatArray]:
+        dt = max(0.0, t_s - track.t_s)
+        f = transition(dt)
+        q = process_noise(dt, track.x[:3], self.q_along_m2ps3, self.q_cross_m2ps3)
+        return f @ track.x, f @ track.p @ f.T + q
+
+    def _compensated(
+        self, ft: FilterTrack, x: FloatArray, p: FloatArray, fix: CameraFix
+    ) -> tuple[CameraFix, float | None, float]:
+        if not self.heading or ft.status not in (TrackStatus.CONFIRMED, TrackStatus.COASTING):
+            return fix, None, 1.0
+        corr = heading_correction(
+            fix.pos_cam_m, x[3:], p[3:, 3:], up_cam=np.asarray(self.up_cam),
+            crab_rad=self.crab_rad, crab_sigma_rad=self.crab_sigma_rad,
+        )  # fmt: skip
+        if corr is None:
+            return fix, None, 1.0
+        return compensate_fix(fix, corr), corr.yaw_rel_los_rad, corr.factor
+
+    def _try_update(
+        self, ft: FilterTrack, x: FloatArray, p: FloatArray, raw: CameraFix, t_s: float
+    ) -> FilterTrack | None:
+        """The updated track, or None when the fix falls outside the gate."""
+        fix, yaw, factor = self._compensated(ft, x, p, raw)
+        jac_fix = measurement_jacobian(fix.pos_cam_m)
+        r = jac_fix @ fix.cov_cam_m2 @ jac_fix.T * self.meas_sigma_scale**2
+        z = measurement(fix.pos_cam_m)
+        h = np.zeros((3, 6))
+        h[:, :3] = measurement_jacobian(x[:3])
+        y = z - measurement(x[:3])
+        s = h @ p @ h.T + r
+        try:
+            nis = float(y @ np.linalg.solve(s, y))
+            k = np.linalg.solve(s, h @ p).T  # (6, 3) = P H' S^-1
+        except np.linalg.LinAlgError:
+            return None
+        if not (math.isfinite(nis) and nis <= self.gate_chi2):
+            return None
+        i_kh = np.eye(6) - k @ h
+        p_new = i_kh @ p @ i_kh.T + k @ r @ k.T
+        x_new = x + k @ y
+        if not (np.all(np.isfinite(x_new)) and np.all(np.isfinite(p_new)) and x_new[2] > 1.0):
+            return None
+        streak = ft.streak + 1
+        hits = ft.hits + 1
+        status = self._status_after_hit(ft, streak)
+        if ft.status == TrackStatus.LOST:
+            hits, streak, status = 1, 1, TrackStatus.TENTATIVE
+        nis_avg = (1.0 - self.nis_alpha) * ft.nis_avg + self.nis_alpha * min(nis, 50.0)
+        return FilterTrack(
+            x_new, 0.5 * (p_new + p_new.T), t_s, status, hits, 0, t_s, 0,
+            streak=streak, started_t_s=ft.started_t_s, last_fix_pos_m=raw.pos_cam_m.copy(),
+            nis_avg=nis_avg, lost_since_s=None, yaw_rel_los_rad=yaw, heading_factor=factor,
+            n_updates=ft.n_updates + 1,
+        )  # fmt: skip
+
+    def _status_after_hit(self, ft: FilterTrack, streak: int) -> TrackStatus:
+        if ft.status == TrackStatus.CONFIRMED:
+            return TrackStatus.CONFIRMED
+        if ft.status == TrackStatus.COASTING:
+            return TrackStatus.CONFIRMED if streak >= self.reconfirm_hits else ft.status
+        return TrackStatus.CONFIRMED if streak >= self.confirm_hits else TrackStatus.TENTATIVE
+
+    def _miss(
+        self, ft: FilterTrack, x: FloatArray, p: FloatArray, t_s: float, *, rejected: bool
+    ) -> FilterTrack | None:
+        """No gated fix this frame: coast, go lost, or drop."""
+        rejects = ft.rejected_in_row + (1 if rejected else 0)
+        misses = ft.misses + 1
+        status = ft.status
+        lost_since = ft.lost_since_s
+        hits = ft.hits
+        if status == TrackStatus.TENTATIVE:
+            if misses > self.tentative_misses:
+                return None
+        elif status == TrackStatus.LOST:
+            if lost_since is None or t_s - lost_since > self.lost_keep_s:
+                return None
+        elif t_s - ft.last_fix_t_s > self.max_coast_s:
+            status, lost_since, hits = TrackStatus.LOST, t_s, 0
+        else:
+            status = TrackStatus.COASTING
+        return FilterTrack(
+            x, p, t_s, status, hits, misses, ft.last_fix_t_s, rejects,
+            streak=0, started_t_s=ft.started_t_s, last_fix_pos_m=ft.last_fix_pos_m,
+            nis_avg=ft.nis_avg, lost_since_s=lost_since, yaw_rel_los_rad=ft.yaw_rel_los_rad,
+            heading_factor=ft.heading_factor, n_updates=ft.n_updates,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True, slots=True)
+class SmoothedPoint:
+    """One smoothed state: t_s, x (6,), p (6, 6)."""
+
+    t_s: float
+    x: FloatArray
+    p: FloatArray
+
+
+def rts_smooth(
+    states: Sequence[FilterTrack], q_along_m2ps3: float, q_cross_m2ps3: float
+) -> list[SmoothedPoint]:
+    """Rauch-Tung-Striebel smoother over one track's filtered states (offline only).
+
+    states: the filter's states of ONE track in time order (same started_t_s); returns the
+    smoothed states at the same times. x_s[k] = x[k] + C (x_s[k+1] - F x[k]),
+    C = P[k] F' (F P[k] F' + Q)^-1, P_s[k] = P[k] + C (P_s[k+1] - P_pred) C'.
+    """
+    n = len(states)
+    if n == 0:
+        return []
+    xs = [s.x.copy() for s in states]
+    ps = [s.p.copy() for s in states]
+    for k in range(n - 2, -1, -1):
+        dt = max(0.0, states[k + 1].t_s - states[k].t_s)
+        f = transition(dt)
+        q = process_noise(dt, states[k].x[:3], q_along_m2ps3, q_cross_m2ps3)
+        p_pred = f @ states[k].p @ f.T + q
+        try:
+            c = np.linalg.solve(p_pred.T, (states[k].p @ f.T).T).T
+        except np.linalg.LinAlgError:
+            continue
+        xs[k] = states[k].x + c @ (xs[k + 1] - f @ states[k].x)
+        pk = states[k].p + c @ (ps[k + 1] - p_pred) @ c.T
+        ps[k] = 0.5 * (pk + pk.T)
+    return [SmoothedPoint(s.t_s, xs[i], ps[i]) for i, s in enumerate(states)]

@@ -1,0 +1,137 @@
+"""Integrity monitor: when the track may be believed (issue 4).
+
+From the filter's covariance each output gets 1-sigma accuracies (horizontal, vertical,
+range) and a protection level
+
+    PL = k * sqrt(lambda_max(P_pos))            (k = 5.33: ~1e-7 for a Gaussian 3-D axis)
+
+The output is valid only while ALL of these hold:
+- the track is confirmed (coasting, tentative and lost are invalid at once: a loss of the
+  target turns the output invalid on the first frame without a gated fix);
+- the last gated fix is no older than `max_fix_age_s`;
+- PL <= alert limit AL = alert_limit_m + alert_limit_range_frac * range;
+- the filter is consistent: its running normalised innovation squared stays below
+  `max_nis_avg` (3 is nominal for 3 measured components);
+- every number is finite and the monitor itself ran: any exception inside it, or a
+  missing / unexpected track object, makes the output invalid (reason "monitor-failure").
+
+`stale` covers the case the pipeline cannot see (the source stops delivering frames): the
+runtime calls it with the wall-clock time and the last output's capture time.
+
+Camera frame (x right, y down, z forward); a level camera's vertical is y, horizontal x-z.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from service.tracking.kalman import FloatArray
+from service.tracking.output import TrackOutput, TrackStatus
+from service.tracking.tracker import PROTECTION_K, TrackState
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class IntegrityConfig:
+    """Alert limit AL = alert_limit_m + alert_limit_range_frac * range (metres);
+    protection_k: PL multiplier of the largest 1-sigma axis; max_fix_age_s: oldest gated fix
+    a valid output may rest on (100 ms = 3 frames at 30 fps); max_nis_avg: consistency
+    limit of the running NIS; max_frame_gap_s: frames older than this are stale."""
+
+    alert_limit_m: float = 10.0
+    alert_limit_range_frac: float = 0.1
+    protection_k: float = PROTECTION_K
+    max_fix_age_s: float = 0.07
+    max_nis_avg: float = 12.0
+    max_frame_gap_s: float = 0.1
+
+
+@dataclass(frozen=True, slots=True)
+class IntegrityReport:
+    """sigma_*_m: 1-sigma accuracies; protection_level_m, alert_limit_m; valid; reason:
+    "ok" or why not (first failing rule)."""
+
+    sigma_horizontal_m: float
+    sigma_vertical_m: float
+    sigma_range_m: float
+    protection_level_m: float
+    alert_limit_m: float
+    valid: bool
+    reason: str
+
+
+def accuracies(pos_cam_m: FloatArray, cov_cam_m2: FloatArray) -> tuple[float, float, float]:
+    """(sigma_horizontal_m, sigma_vertical_m, sigma_range_m) from the (3, 3) covariance.
+
+    Horizontal: sqrt(var_x + var_z) (2-D RMS); vertical: sqrt(var_y); range: sqrt(u' P u).
+    """
+    p = np.asarray(pos_cam_m, dtype=np.float64)
+    c = np.asarray(cov_cam_m2, dtype=np.float64)
+    u = p / float(np.linalg.norm(p))
+    sh = math.sqrt(max(float(c[0, 0] + c[2, 2]), 0.0))
+    sv = math.sqrt(max(float(c[1, 1]), 0.0))
+    sr = math.sqrt(max(float(u @ c @ u), 0.0))
+    return sh, sv, sr
+
+
+def assess(track: TrackState | None, t_s: float, cfg: IntegrityConfig) -> IntegrityReport:
+    """The integrity verdict for the track at time t_s (never raises)."""
+    nan = math.nan
+    try:
+        return _assess(track, t_s, cfg)
+    except Exception:  # a failure of the monitor must never let a position through
+        log.exception("integrity monitor failed")
+        return IntegrityReport(nan, nan, nan, nan, nan, False, "monitor-failure")
+
+
+def _assess(track: TrackState | None, t_s: float, cfg: IntegrityConfig) -> IntegrityReport:
+    nan = math.nan
+    if track is None:
+        return IntegrityReport(nan, nan, nan, nan, nan, False, "no-track")
+    pos, cov = track.x[:3], track.p[:3, :3]
+    if not (np.all(np.isfinite(track.x)) and np.all(np.isfinite(track.p)) and pos[2] > 0):
+        return IntegrityReport(nan, nan, nan, nan, nan, False, "non-finite")
+    sh, sv, sr = accuracies(pos, cov)
+    lam = float(np.linalg.eigvalsh(0.5 * (cov + cov.T)).max())
+    pl = cfg.protection_k * math.sqrt(max(lam, 0.0))
+    rng = float(np.linalg.norm(pos))
+    al = cfg.alert_limit_m + cfg.alert_limit_range_frac * rng
+    reason = "ok"
+    nis_avg = getattr(track, "nis_avg", None)
+    if track.status != TrackStatus.CONFIRMED:
+        reason = f"status-{track.status}"
+    elif not (t_s - track.last_fix_t_s <= cfg.max_fix_age_s):
+        reason = "fix-too-old"
+    elif not (math.isfinite(pl) and pl <= al):
+        reason = "protection-level-exceeds-alert-limit"
+    elif nis_avg is not None and not float(nis_avg) <= cfg.max_nis_avg:
+        reason = "filter-inconsistent"
+    elif not all(math.isfinite(v) for v in (sh, sv, sr)):
+        reason = "non-finite"
+    return IntegrityReport(sh, sv, sr, pl, al, reason == "ok", reason)
+
+
+def apply(out: TrackOutput, track: TrackState | None, cfg: IntegrityConfig) -> TrackOutput:
+    """The chain's output with valid and protection_level_m set by the monitor."""
+    try:
+        rep = assess(track, out.t_s, cfg)
+        pl = rep.protection_level_m if math.isfinite(rep.protection_level_m) else None
+        return replace(out, valid=bool(out.pos_cam_m is not None and rep.valid),
+                       protection_level_m=pl)  # fmt: skip
+    except Exception:
+        log.exception("integrity monitor failed")
+        return replace(out, valid=False)
+
+
+def stale(last: TrackOutput | None, now_s: float, cfg: IntegrityConfig) -> bool:
+    """True when the last output is too old to stand behind (the source stopped): the
+    runtime must then publish invalid guidance. now_s and last.t_s on the same clock."""
+    if last is None:
+        return True
+    age = now_s - last.t_s
+    return not (math.isfinite(age) and age <= cfg.max_frame_gap_s)
