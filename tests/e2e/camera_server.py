@@ -73,7 +73,7 @@ class CameraServer:
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}/cam"
 
-    def start(self, timeout_s: float = 10.0) -> float:
+    def start(self, timeout_s: float = 30.0) -> float:
         """Start ffmpeg; returns the monotonic time at which its port was seen listening."""
         self.proc = subprocess.Popen(
             [
