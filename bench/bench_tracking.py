@@ -110,7 +110,8 @@ def _chain(run: Path, filt: ApproachFilter, icfg: integrity.IntegrityConfig) -> 
             outs.append((integrity.apply(out, state.track, icfg), state.track))
             fixes.append(out.fix)
             ts.append(out.t_s)
-    np.savez(run / "fixes.npz", **_fix_arrays(fixes, ts))
+    a = _fix_arrays(fixes, ts)
+    np.savez(run / "fixes.npz", t_s=a["t_s"], pos=a["pos"], cov=a["cov"], rs=a["rs"])
     return outs
 
 

@@ -48,7 +48,7 @@ class IntegrityConfig:
     protection_k: float = PROTECTION_K
     max_fix_age_s: float = 0.07
     max_nis_avg: float = 12.0
-    max_frame_gap_s: float = 0.1
+    max_frame_gap_s: float = 0.08
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,201 @@
+"""ApproachFilter: accuracy over time, honest covariance, track management, gating."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from service.tracking.filter import (
+    ApproachFilter,
+    FilterTrack,
+    measurement,
+    measurement_jacobian,
+    process_noise,
+    rts_smooth,
+)
+from service.tracking.output import CameraFix, TrackStatus
+from service.tracking.tracker import TrackState
+
+from ._approach import fixes, true_pos
+
+
+def _run(
+    filt: ApproachFilter, seq: list[tuple[float, CameraFix | None]]
+) -> list[TrackState | None]:
+    track: TrackState | None = None
+    out: list[TrackState | None] = []
+    for t, f in seq:
+        track = filt.advance(track, f, t)
+        out.append(track)
+    return out
+
+
+def test_measurement_jacobian_matches_finite_differences() -> None:
+    p = np.array([30.0, -80.0, 1500.0])
+    jac = measurement_jacobian(p)
+    num = np.zeros((3, 3))
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = 1e-3
+        num[:, k] = (measurement(p + d) - measurement(p - d)) / 2e-3
+    np.testing.assert_allclose(jac, num, rtol=1e-6, atol=1e-12)
+
+
+def test_process_noise_is_small_along_the_line_of_sight() -> None:
+    p = np.array([0.0, 0.0, 1000.0])
+    q = process_noise(0.1, p, 0.05, 2.0)
+    assert q[2, 2] == pytest.approx(0.05 * 0.1**3 / 3)
+    assert q[0, 0] == pytest.approx(2.0 * 0.1**3 / 3)
+    np.testing.assert_allclose(q, q.T)
+    assert np.all(np.linalg.eigvalsh(q) >= -1e-15)
+
+
+def test_filter_beats_the_single_frame_fix_tenfold_at_long_range() -> None:
+    seq = fixes(900, r0_m=2500.0, seed=3)
+    states = _run(ApproachFilter(heading=False), [(t, f) for t, _, f in seq])
+    err_fix, err_trk = [], []
+    for (_, p, f), s in zip(seq[300:], states[300:], strict=True):
+        assert s is not None and s.status == TrackStatus.CONFIRMED
+        err_fix.append(f.range_m - float(np.linalg.norm(p)))
+        err_trk.append(float(np.linalg.norm(s.x[:3])) - float(np.linalg.norm(p)))
+    rmse_fix = math.sqrt(float(np.mean(np.square(err_fix))))
+    rmse_trk = math.sqrt(float(np.mean(np.square(err_trk))))
+    assert rmse_trk < rmse_fix / 10.0
+
+
+def test_two_sigma_covers_the_truth_about_95_percent() -> None:
+    inside = total = 0
+    for seed in range(4):
+        seq = fixes(600, r0_m=1500.0, seed=seed)
+        states = _run(ApproachFilter(heading=False), [(t, f) for t, _, f in seq])
+        for (_, p, _), s in zip(seq[150:], states[150:], strict=True):
+            assert s is not None
+            pos = s.x[:3]
+            u = pos / np.linalg.norm(pos)
+            sig = math.sqrt(float(u @ s.p[:3, :3] @ u))
+            inside += abs(float(np.linalg.norm(pos) - np.linalg.norm(p))) <= 2 * sig
+            total += 1
+    assert 0.88 <= inside / total <= 0.995
+
+
+def test_confirms_after_confirm_hits_then_coasts_invalid_at_once() -> None:
+    seq = fixes(10, r0_m=800.0)
+    feed: list[tuple[float, CameraFix | None]] = [(t, f) for t, _, f in seq[:6]]
+    feed += [(seq[6][0], None)]
+    states = _run(ApproachFilter(confirm_hits=4), feed)
+    st = [s.status for s in states if s is not None]
+    assert st[:3] == [TrackStatus.TENTATIVE] * 3
+    assert st[3:6] == [TrackStatus.CONFIRMED] * 3
+    assert st[6] == TrackStatus.COASTING
+
+
+def test_lost_after_max_coast_then_dropped() -> None:
+    filt = ApproachFilter(confirm_hits=3, max_coast_s=0.2, lost_keep_s=0.5)
+    seq = fixes(8, r0_m=800.0)
+    feed: list[tuple[float, CameraFix | None]] = [(t, f) for t, _, f in seq]
+    feed += [(8 / 30 + k / 30, None) for k in range(30)]
+    states = _run(filt, feed)
+    statuses = [None if s is None else s.status for s in states]
+    i_lost = statuses.index(TrackStatus.LOST)
+    assert all(s == TrackStatus.COASTING for s in statuses[8:i_lost])
+    assert (i_lost - 8) / 30 == pytest.approx(0.2, abs=2 / 30)
+    lost = states[i_lost]
+    assert lost is not None and lost.hits == 0  # the pipeline searches the whole frame again
+    assert statuses[-1] is None
+
+
+def test_reacquires_a_lost_track_with_its_velocity() -> None:
+    filt = ApproachFilter(confirm_hits=3, max_coast_s=0.2, lost_keep_s=3.0)
+    seq = fixes(300, r0_m=1000.0, seed=5)
+    feed: list[tuple[float, CameraFix | None]] = [
+        (t, None if 120 <= i < 150 else f) for i, (t, _, f) in enumerate(seq)
+    ]
+    states = _run(filt, feed)
+    back = states[150]
+    assert isinstance(back, FilterTrack)
+    assert back.status == TrackStatus.TENTATIVE
+    assert back.started_t_s == 0.0  # the same track, not a new one
+    assert back.x[5] == pytest.approx(-30.0, abs=3.0)  # its closing speed survived the gap
+    later = states[160]
+    assert later is not None and later.status == TrackStatus.CONFIRMED
+
+
+def test_gate_rejects_a_distractor_and_keeps_the_track() -> None:
+    filt = ApproachFilter(confirm_hits=3)
+    seq = fixes(60, r0_m=800.0)
+    states = _run(filt, [(t, f) for t, _, f in seq[:59]])
+    before = states[-1]
+    assert before is not None and before.status == TrackStatus.CONFIRMED
+    t = seq[59][0]
+    bird = CameraFix(t, np.array([-40.0, -60.0, 300.0]), np.eye(3) * 4.0, 308.0, 2.0)
+    after = filt.advance(before, bird, t)
+    assert after is not None
+    assert after.status == TrackStatus.COASTING
+    assert after.rejected_in_row == 1
+    assert np.linalg.norm(after.x[:3] - true_pos(t, 800.0)) < 5.0
+
+
+def test_consecutive_rejections_restart_the_track_on_the_new_target() -> None:
+    filt = ApproachFilter(confirm_hits=3, max_rejects=3)
+    seq = fixes(40, r0_m=800.0)
+    track = _run(filt, [(t, f) for t, _, f in seq])[-1]
+    other = np.array([-40.0, -60.0, 300.0])
+    for k in range(3):
+        t = 40 / 30 + k / 30
+        track = filt.advance(track, CameraFix(t, other + k * 0.01, np.eye(3), 307.0, 1.0), t)
+    assert track is not None and track.status == TrackStatus.TENTATIVE
+    assert np.linalg.norm(track.x[:3] - other) < 1.0
+
+
+@pytest.mark.parametrize("kind", ["frozen", "same-time"])
+def test_frozen_frames_are_no_fix(kind: str) -> None:
+    filt = ApproachFilter(confirm_hits=3)
+    seq = fixes(20, r0_m=800.0)
+    track = _run(filt, [(t, f) for t, _, f in seq])[-1]
+    assert isinstance(track, FilterTrack) and track.status == TrackStatus.CONFIRMED
+    last = seq[-1][2]
+    t = seq[-1][0] + (1 / 30 if kind == "frozen" else 0.0)
+    again = filt.advance(track, last, t)
+    assert again is not None and again.status == TrackStatus.COASTING
+
+
+@pytest.mark.parametrize(
+    "pos,sigma",
+    [
+        (np.array([np.nan, 0.0, 500.0]), 1.0),
+        (np.array([0.0, 0.0, -500.0]), 1.0),
+        (np.array([0.0, 0.0, 500.0]), math.inf),
+        (np.array([0.0, 0.0, 500.0]), 0.0),
+        (np.array([0.0, 0.0, 500.0]), 1e6),
+    ],
+    ids=["nan", "behind", "inf-sigma", "zero-sigma", "sub-pixel"],
+)
+def test_unusable_fixes_never_start_or_move_a_track(pos: np.ndarray, sigma: float) -> None:
+    filt = ApproachFilter()
+    cov = np.eye(3) * (sigma**2 if math.isfinite(sigma) else 1.0)
+    bad = CameraFix(0.0, pos, cov, float(np.linalg.norm(pos)), sigma)
+    assert filt.advance(None, bad, 0.0) is None
+
+
+def test_adopts_a_plain_track_state() -> None:
+    plain = TrackState(
+        np.array([0.0, 0.0, 500.0, 0.0, 0.0, -30.0]), np.eye(6), 0.0,
+        TrackStatus.CONFIRMED, 10, 0, 0.0,
+    )  # fmt: skip
+    nxt = ApproachFilter().advance(plain, None, 1 / 30)
+    assert isinstance(nxt, FilterTrack) and nxt.status == TrackStatus.COASTING
+
+
+def test_rts_smoother_improves_on_the_filter() -> None:
+    filt = ApproachFilter(heading=False)
+    seq = fixes(450, r0_m=1500.0, seed=7)
+    states = [s for s in _run(filt, [(t, f) for t, _, f in seq]) if isinstance(s, FilterTrack)]
+    assert len(states) == len(seq)
+    sm = rts_smooth(states, filt.q_along_m2ps3, filt.q_cross_m2ps3)
+    truth = [p for _, p, _ in seq]
+    e_f = [float(np.linalg.norm(s.x[:3] - p)) for s, p in zip(states[30:], truth[30:], strict=True)]
+    e_s = [float(np.linalg.norm(s.x[:3] - p)) for s, p in zip(sm[30:], truth[30:], strict=True)]
+    assert float(np.mean(e_s)) < 0.9 * float(np.mean(e_f))
+    assert rts_smooth([], 0.1, 1.0) == []

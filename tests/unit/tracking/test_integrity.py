@@ -1,0 +1,101 @@
+"""Integrity monitor: valid only when confirmed, fresh, within the alert limit, consistent."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from service.tracking.filter import FilterTrack
+from service.tracking.integrity import IntegrityConfig, accuracies, apply, assess, stale
+from service.tracking.output import TrackOutput, TrackStatus
+from service.tracking.tracker import TrackState
+
+CFG = IntegrityConfig(alert_limit_m=10.0, alert_limit_range_frac=0.0)
+
+
+def _track(sigma_m: float = 1.0, status: TrackStatus = TrackStatus.CONFIRMED) -> FilterTrack:
+    x = np.array([5.0, -20.0, 500.0, 0.0, 0.0, -30.0])
+    p = np.eye(6) * sigma_m**2
+    return FilterTrack(x, p, 1.0, status, 10, 0, 1.0, 0, streak=10)
+
+
+def _out(track: TrackState) -> TrackOutput:
+    return TrackOutput(
+        0, track.t_s, True, track.status, pos_cam_m=track.x[:3].copy(),
+        vel_cam_mps=track.x[3:].copy(), cov_cam_m2=track.p[:3, :3].copy(),
+    )  # fmt: skip
+
+
+def test_confirmed_track_within_the_limit_is_valid() -> None:
+    rep = assess(_track(1.0), 1.0, CFG)
+    assert rep.valid and rep.reason == "ok"
+    assert rep.protection_level_m == pytest.approx(CFG.protection_k * 1.0)
+    assert rep.alert_limit_m == pytest.approx(10.0)
+
+
+def test_accuracies_split_horizontal_vertical_and_range() -> None:
+    cov = np.diag([4.0, 9.0, 16.0])
+    sh, sv, sr = accuracies(np.array([0.0, 0.0, 100.0]), cov)
+    assert (sh, sv, sr) == pytest.approx((math.sqrt(20.0), 3.0, 4.0))
+
+
+@pytest.mark.parametrize(
+    "track,t_s,reason",
+    [
+        (_track(3.0), 1.0, "protection-level-exceeds-alert-limit"),
+        (_track(1.0, TrackStatus.COASTING), 1.0, "status-coasting"),
+        (_track(1.0, TrackStatus.TENTATIVE), 1.0, "status-tentative"),
+        (_track(1.0, TrackStatus.LOST), 1.0, "status-lost"),
+        (_track(1.0), 1.5, "fix-too-old"),
+        (replace(_track(1.0), nis_avg=40.0), 1.0, "filter-inconsistent"),
+        (replace(_track(1.0), x=np.full(6, np.nan)), 1.0, "non-finite"),
+        (None, 1.0, "no-track"),
+    ],
+    ids=["pl", "coasting", "tentative", "lost", "old-fix", "nis", "nan", "none"],
+)
+def test_every_rule_invalidates(track: TrackState | None, t_s: float, reason: str) -> None:
+    rep = assess(track, t_s, CFG)
+    assert not rep.valid
+    assert rep.reason == reason
+
+
+def test_alert_limit_grows_with_range() -> None:
+    cfg = IntegrityConfig(alert_limit_m=10.0, alert_limit_range_frac=0.1)
+    rep = assess(_track(3.0), 1.0, cfg)
+    assert rep.alert_limit_m == pytest.approx(10.0 + 0.1 * math.sqrt(5**2 + 20**2 + 500**2))
+    assert rep.valid
+
+
+def test_a_failing_monitor_makes_the_output_invalid() -> None:
+    class Broken:
+        status = TrackStatus.CONFIRMED
+
+        @property
+        def x(self) -> np.ndarray:
+            raise RuntimeError("boom")
+
+    rep = assess(Broken(), 1.0, CFG)  # type: ignore[arg-type]
+    assert not rep.valid and rep.reason == "monitor-failure"
+    out = apply(_out(_track()), Broken(), CFG)  # type: ignore[arg-type]
+    assert not out.valid
+
+
+def test_apply_sets_valid_and_protection_level() -> None:
+    good = apply(_out(_track(1.0)), _track(1.0), CFG)
+    assert good.valid and good.protection_level_m == pytest.approx(CFG.protection_k)
+    bad = apply(_out(_track(3.0)), _track(3.0), CFG)
+    assert not bad.valid and bad.protection_level_m == pytest.approx(3 * CFG.protection_k)
+    none = apply(TrackOutput(0, 1.0, False, TrackStatus.SEARCHING), None, CFG)
+    assert not none.valid and none.protection_level_m is None
+
+
+@pytest.mark.parametrize(
+    "now,expected", [(1.05, False), (1.07, False), (1.09, True), (math.nan, True)]
+)
+def test_stale_when_no_frame_arrives(now: float, expected: bool) -> None:
+    last = _out(_track())
+    assert stale(last, now, CFG) is expected
+    assert stale(None, 1.0, CFG)
