@@ -143,6 +143,7 @@ class Uplink:
         self._lock = threading.Lock()
         self._links: list[_Link] = []
         self._gate = gate.GateState()
+        self._auto_arm = settings.arm_on_valid
         self._verdict = gate.Verdict.NO_GUIDANCE
         self._last_sent_t: dict[str, float] = {}
         self._sent: dict[str, int] = {}
@@ -319,8 +320,10 @@ class Uplink:
         log.info("mavlink uplink armed")
 
     def disarm(self) -> None:
+        """Disarm; stays disarmed (also with arm_on_valid) until arm() is called."""
         with self._lock:
             self._gate = gate.disarm(self._gate)
+            self._auto_arm = False
         log.info("mavlink uplink disarmed")
 
     # ----------------------------------------------------------------- pipeline thread
@@ -329,8 +332,9 @@ class Uplink:
         """Once per processed frame: downlink, gate, due uplink messages, heartbeat."""
         self.poll(now_s)
         with self._lock:
-            if self._cfg.arm_on_valid and gate.is_good(guidance):
+            if self._auto_arm and gate.is_good(guidance):
                 self._gate = gate.arm(self._gate)
+                self._auto_arm = False  # once: an operator's disarm() must stick
             before = self._gate.run_start_s
             self._gate, self._verdict = gate.observe(
                 self._gate, self._gate_cfg, guidance, now_s, self._link_ok

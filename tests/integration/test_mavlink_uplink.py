@@ -230,6 +230,18 @@ def test_nothing_but_heartbeat_while_disarmed_then_arm(
         assert len(vehicle.of_type("GPS_INPUT")) == n
 
 
+def test_disarm_sticks_with_arm_on_valid(vehicle: FakeVehicle, tmp_path: Path) -> None:
+    clock = FakeClock()
+    cfg = settings_for(vehicle_port(vehicle), tmp_path, arm_on_valid=True)
+    with Uplink(cfg, STATION, clock=clock, wall_clock=clock.wall) as up:
+        fly(up, vehicle, clock, 4.0)
+        assert vehicle.of_type("GPS_INPUT") and up.status().armed
+        up.disarm()
+        n = len(vehicle.of_type("GPS_INPUT"))
+        fly(up, vehicle, clock, 4.0)  # valid guidance all along: no automatic re-arm
+        assert len(vehicle.of_type("GPS_INPUT")) == n and not up.status().armed
+
+
 def test_invalid_and_stale_guidance_never_leaves(vehicle: FakeVehicle, tmp_path: Path) -> None:
     clock = FakeClock()
     cfg = settings_for(vehicle_port(vehicle), tmp_path, rearm_holdoff_s=0.0)
