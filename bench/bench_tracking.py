@@ -34,13 +34,21 @@ sys.path.insert(0, str(ROOT))
 from calibration.camera_file import load_camera  # noqa: E402
 from service.adapters.sources import VideoFileSource  # noqa: E402
 from service.commands.track import COLUMNS, row_for  # noqa: E402
-from service.evaluation.run import evaluate  # noqa: E402
+from service.evaluation.tables import Matched, all_bands  # noqa: E402
+from service.geometry.wingspan_range import fix_from_measurement  # noqa: E402
 from service.pipeline import ChainConfig, initial_state, step  # noqa: E402
 from service.sim.output import simulate_to_dir  # noqa: E402
-from service.sim.scenario import make_scenario  # noqa: E402
+from service.sim.render import Renderer  # noqa: E402
+from service.sim.scenario import Scenario, make_scenario  # noqa: E402
+from service.sim.site import build_station  # noqa: E402
 from service.tracking import integrity  # noqa: E402
 from service.tracking.filter import ApproachFilter  # noqa: E402
-from service.tracking.output import CameraFix, TrackOutput, TrackStatus  # noqa: E402
+from service.tracking.output import (  # noqa: E402
+    CameraFix,
+    TrackOutput,
+    TrackStatus,
+    WingspanMeasurement,
+)
 from service.tracking.tracker import TrackState  # noqa: E402
 
 # name -> (simulator scenario, seed, overrides)
@@ -136,42 +144,99 @@ def _replay(run: Path, filt: ApproachFilter, icfg: integrity.IntegrityConfig) ->
     return outs
 
 
-def _score(run: Path, name: str, outs: list[Any], fps: float) -> Run:
-    path = run / "track_filter.csv"
+@dataclass(frozen=True)
+class Truth:
+    """Per-frame truth: pos (N, 3) camera frame, range (N,), visible (N,), span_px (N,)."""
+
+    pos: np.ndarray
+    range_m: np.ndarray
+    visible: np.ndarray
+    span_px: np.ndarray
+
+
+def _truth_csv(run: Path) -> Truth:
+    rows = list(csv.DictReader((run / "truth.csv").open(encoding="utf-8")))
+    pos = np.array([[float(r[k]) for k in ("x_m", "y_m", "z_m")] for r in rows])
+    rng = np.array([float(r["range_m"]) for r in rows])
+    vis = np.array([r["visible"] == "1" for r in rows])
+    span = np.array([float(r["span_px"]) if r["span_px"] else 0.0 for r in rows])
+    return Truth(pos, rng, vis & np.all(np.isfinite(pos), axis=1), np.nan_to_num(span))
+
+
+def _oracle(
+    sc: Scenario, filt: ApproachFilter, icfg: integrity.IntegrityConfig, args: argparse.Namespace
+) -> tuple[list[Any], Truth]:
+    """The filter on fixes from the simulator's true tips plus Gaussian tip noise and the
+    camera's jitter (no rendering): what the filter does with clean, honest measurements."""
+    ren = Renderer(sc)
+    rng = np.random.default_rng([sc.seed, 4])
+    n = sc.n_frames if args.frames is None else min(args.frames, sc.n_frames)
+    sig_tip = float(args.tip_sigma_px)
+    sig_span = math.sqrt(2.0) * sig_tip
+    track: TrackState | None = None
+    outs: list[tuple[TrackOutput, TrackState | None]] = []
+    pos, rngs, vis, span = np.zeros((n, 3)), np.zeros(n), np.zeros(n, bool), np.zeros(n)
+    for i in range(n):
+        tr = ren.truth(i)
+        pos[i], rngs[i], vis[i], span[i] = tr.pos_cam_m, tr.range_m, tr.visible, tr.span_px
+        fix = None
+        if tr.visible and np.all(np.isfinite(tr.tips_uv)):
+            tips = tr.tips_uv + np.asarray(tr.jitter_uv) + rng.normal(0.0, sig_tip, (2, 2))
+            tips = tips[np.argsort(tips[:, 0])]
+            m = WingspanMeasurement(tips, float(np.linalg.norm(tips[1] - tips[0])), sig_span, 1.0)
+            fix = fix_from_measurement(ren.cam, m, sc.wingspan_m, tr.t_s)
+        track = filt.advance(track, fix, tr.t_s)
+        outs.append((integrity.apply(_out_for(i, tr.t_s, track, fix), track, icfg), track))
+    return outs, Truth(pos, rngs, vis, np.nan_to_num(span))
+
+
+def _out_for(i: int, t: float, track: TrackState | None, fix: CameraFix | None) -> TrackOutput:
+    if track is None:
+        return TrackOutput(i, t, False, TrackStatus.SEARCHING, fix=fix)
+    return TrackOutput(
+        i, t, track.status == TrackStatus.CONFIRMED, track.status,
+        pos_cam_m=track.x[:3].copy(), vel_cam_mps=track.x[3:].copy(),
+        cov_cam_m2=track.p[:3, :3].copy(), fix=fix,
+    )  # fmt: skip
+
+
+def _score(name: str, outs: list[Any], truth: Truth, fps: float) -> Run:
+    n = min(len(outs), len(truth.range_m))
+    trk = np.full((n, 3), np.nan)
+    det = np.zeros(n, bool)
+    inside = inside3 = not_vis = wild = 0
+    for i in range(n):
+        out = outs[i][0]
+        if not out.valid or out.pos_cam_m is None or out.cov_cam_m2 is None:
+            continue
+        if not truth.visible[i]:
+            not_vis += 1
+            continue
+        trk[i], det[i] = out.pos_cam_m, True
+        err = out.pos_cam_m - truth.pos[i]
+        rng = float(np.linalg.norm(out.pos_cam_m))
+        u = out.pos_cam_m / rng
+        sig_r = math.sqrt(float(u @ out.cov_cam_m2 @ u))
+        inside += abs(rng - float(truth.range_m[i])) <= 2.0 * sig_r
+        inside3 += float(err @ np.linalg.solve(out.cov_cam_m2, err)) <= 8.0249  # chi2 3dof 95.45%
+        wild += float(np.linalg.norm(err)) > 0.2 * float(truth.range_m[i])
+    m = Matched(
+        np.arange(n, dtype=float), truth.pos[:n], trk, truth.range_m[:n],
+        np.linalg.norm(trk, axis=1), truth.visible[:n], det,
+    )  # fmt: skip
+    six = truth.visible[:n] & (truth.span_px[:n] >= 6.0)
+    nd = max(int(det.sum()), 1)
+    return Run(name, all_bands(m), inside / nd, inside3 / nd,
+               float(det[six].mean()) if six.any() else math.nan, not_vis, wild,
+               int(det.sum()) + not_vis, fps)  # fmt: skip
+
+
+def _write_csv(path: Path, outs: list[Any]) -> None:
     with path.open("w", newline="", encoding="utf-8") as fh:
         wr = csv.writer(fh)
         wr.writerow(COLUMNS)
         for out, _ in outs:
             wr.writerow(row_for(out))
-    ev = evaluate(path, run / "truth.csv")
-    truth = {int(r["frame"]): r for r in csv.DictReader((run / "truth.csv").open())}
-    inside = inside3 = n_valid = n6 = v6 = not_vis = wild = 0
-    for out, _ in outs:
-        t = truth.get(out.seq)
-        if t is None:
-            continue
-        vis = t["visible"] == "1"
-        span = float(t["span_px"]) if t["span_px"] else 0.0
-        if vis and span >= 6.0:
-            n6 += 1
-            v6 += out.valid
-        if not out.valid:
-            continue
-        n_valid += 1
-        if not vis:
-            not_vis += 1
-            continue
-        true = np.array([float(t["x_m"]), float(t["y_m"]), float(t["z_m"])])
-        err = out.pos_cam_m - true
-        rng = float(np.linalg.norm(out.pos_cam_m))
-        u = out.pos_cam_m / rng
-        sig_r = math.sqrt(float(u @ out.cov_cam_m2 @ u))
-        inside += abs(rng - float(t["range_m"])) <= 2.0 * sig_r
-        inside3 += float(err @ np.linalg.solve(out.cov_cam_m2, err)) <= 8.0249  # chi2 3dof 95.45%
-        wild += float(np.linalg.norm(err)) > 0.2 * float(t["range_m"])
-    nv = max(n_valid - not_vis, 1)
-    return Run(name, ev.bands, inside / nv, inside3 / nv, v6 / max(n6, 1), not_vis, wild,
-               n_valid, fps)  # fmt: skip
 
 
 def _get(r: Run | None, band: str, key: str) -> float | None:
@@ -246,29 +311,52 @@ def report(runs: dict[str, Run]) -> str:
     return "\n".join(lines)
 
 
+def _up_cam(sc: Scenario) -> tuple[float, float, float]:
+    """The camera-frame up axis from the (surveyed) station pose."""
+    up = build_station(sc).camera_pose.r_enu_cam.T @ np.array([0.0, 0.0, 1.0])
+    return float(up[0]), float(up[1]), float(up[2])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--work", default=str(Path(tempfile.gettempdir()) / "runway-bench-tracking"))
     ap.add_argument("--only", default=",".join(SCENARIOS), help="comma-separated scenarios")
     ap.add_argument("--frames", type=int, default=None, help="render only N frames")
     ap.add_argument("--replay", action="store_true", help="filter only, on saved fixes")
+    ap.add_argument(
+        "--vision", choices=("chain", "oracle"), default="chain",
+        help="chain: render and run the whole chain; oracle: fixes from the true tips plus "
+        "--tip-sigma-px noise (no rendering; the filter's own figures)",
+    )  # fmt: skip
+    ap.add_argument("--tip-sigma-px", type=float, default=0.2, help="oracle tip noise (px)")
     args = ap.parse_args(argv)
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
-    filt, icfg = ApproachFilter(), integrity.IntegrityConfig()
+    icfg = integrity.IntegrityConfig()
     runs: dict[str, Run] = {}
     for name in [n for n in args.only.split(",") if n]:
         if name not in SCENARIOS:
             ap.error(f"unknown scenario {name!r}: expected one of {', '.join(SCENARIOS)}")
-        run = _render(work, name, args.frames)
+        scen, seed, over = SCENARIOS[name]
+        sc = make_scenario(scen, seed=seed, **over)
+        filt = ApproachFilter(up_cam=_up_cam(sc))
         t0 = time.perf_counter()
-        if args.replay and (run / "fixes.npz").is_file():
-            outs = _replay(run, filt, icfg)
+        if args.vision == "oracle":
+            outs, truth = _oracle(sc, filt, icfg, args)
         else:
-            outs = _chain(run, filt, icfg)
+            run = _render(work, name, args.frames)
+            t0 = time.perf_counter()
+            if args.replay and (run / "fixes.npz").is_file():
+                outs = _replay(run, filt, icfg)
+            else:
+                outs = _chain(run, filt, icfg)
+            _write_csv(run / "track_filter.csv", outs)
+            truth = _truth_csv(run)
         fps = len(outs) / max(time.perf_counter() - t0, 1e-9)
-        runs[name] = _score(run, name, outs, fps)
+        runs[name] = _score(name, outs, truth, fps)
         print(f"{name}: {len(outs)} frames at {fps:.1f} frames/s", file=sys.stderr)
+    print(f"vision: {args.vision}" + (f" (tip sigma {args.tip_sigma_px} px)"
+                                      if args.vision == "oracle" else ""))  # fmt: skip
     print(report(runs))
     return 0
 

@@ -65,6 +65,10 @@ class FilterTrack(TrackState):
     n_updates: int = 0
 
 
+# Fixes farther than this are not an aircraft on approach (and would overflow squares).
+MAX_RANGE_M = 1e6
+
+
 def measurement(pos_cam_m: FloatArray) -> FloatArray:
     """h(p) = [px / pz, py / pz, 1 / |p|] (3,)."""
     px, py, pz = (float(v) for v in pos_cam_m)
@@ -114,7 +118,9 @@ def _finite_fix(fix: CameraFix | None) -> CameraFix | None:
         return None
     if not (np.all(np.isfinite(p)) and np.all(np.isfinite(c))):
         return None
-    if not (p[2] > 1.0 and math.isfinite(fix.range_m) and fix.range_m > 0.0):
+    if not (p[2] > 1.0 and math.isfinite(fix.range_m) and 0.0 < fix.range_m < MAX_RANGE_M):
+        return None
+    if not float(np.max(np.abs(p))) < MAX_RANGE_M:
         return None
     if not (math.isfinite(fix.sigma_range_m) and fix.sigma_range_m > 0.0):
         return None
@@ -171,6 +177,9 @@ class ApproachFilter:
         if track is None:
             return None if fix is None else self.start(fix, t_s)
         ft = track if isinstance(track, FilterTrack) else self._adopt(track)
+        if t_s - ft.t_s > self.max_coast_s + self.lost_keep_s:
+            # Nothing heard for longer than a lost track is kept: it is gone.
+            return None if fix is None else self.start(fix, t_s)
         if t_s <= ft.t_s or (
             fix is not None
             and ft.last_fix_pos_m is not None

@@ -15,6 +15,8 @@ The output is valid only while ALL of these hold:
 - every number is finite and the monitor itself ran: any exception inside it, or a
   missing / unexpected track object, makes the output invalid (reason "monitor-failure").
 
+`check_frame` catches a frozen source (the same image again, whatever its timestamp): the
+frame must then not reach the chain and the output is `frozen_output` (invalid).
 `stale` covers the case the pipeline cannot see (the source stops delivering frames): the
 runtime calls it with the wall-clock time and the last output's capture time.
 
@@ -23,11 +25,13 @@ Camera frame (x right, y down, z forward); a level camera's vertical is y, horiz
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from service.tracking.kalman import FloatArray
 from service.tracking.output import TrackOutput, TrackStatus
@@ -135,3 +139,37 @@ def stale(last: TrackOutput | None, now_s: float, cfg: IntegrityConfig) -> bool:
         return True
     age = now_s - last.t_s
     return not (math.isfinite(age) and age <= cfg.max_frame_gap_s)
+
+
+@dataclass(frozen=True, slots=True)
+class FrameGuard:
+    """Frozen-source detection: the signature of the last image and how many repeats of it
+    followed. A live sensor never delivers two identical images (its noise differs every
+    frame), so an exact repeat means a frozen camera or encoder."""
+
+    signature: bytes | None = None
+    repeats: int = 0
+
+
+def frame_signature(image: npt.NDArray[np.uint8]) -> bytes:
+    """A digest of a strided subsample of the image (every 3rd row and column)."""
+    sub = np.ascontiguousarray(image[::3, ::3])
+    return hashlib.blake2b(sub.tobytes(), digest_size=16).digest() + bytes(str(sub.shape), "ascii")
+
+
+def check_frame(guard: FrameGuard, image: npt.NDArray[np.uint8]) -> tuple[FrameGuard, bool]:
+    """(new guard, frozen?) for the next image. Pure: the guard is replaced, not changed."""
+    sig = frame_signature(image)
+    if guard.signature is not None and sig == guard.signature:
+        return FrameGuard(sig, guard.repeats + 1), True
+    return FrameGuard(sig, 0), False
+
+
+def frozen_output(out_prev: TrackOutput | None, seq: int, t_s: float) -> TrackOutput:
+    """The invalid output for a frozen frame: the last position kept for display, marked
+    coasting and invalid."""
+    if out_prev is None:
+        return TrackOutput(seq, t_s, False, TrackStatus.SEARCHING)
+    status = TrackStatus.SEARCHING if out_prev.pos_cam_m is None else TrackStatus.COASTING
+    return replace(out_prev, seq=seq, t_s=t_s, valid=False, status=status, measurement=None,
+                   fix=None)  # fmt: skip
