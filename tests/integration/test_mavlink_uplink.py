@@ -209,6 +209,37 @@ def test_all_profiles_decode_signed_at_rate(vehicle: FakeVehicle, tmp_path: Path
     assert KEY.hex() not in json.dumps(dataclasses.asdict(status))
 
 
+def test_two_links_at_once(vehicle: FakeVehicle, tmp_path: Path) -> None:
+    """Several links: each gets every message, signed with its own link id."""
+    second = FakeVehicle(free_udp_port())
+    try:
+        clock = FakeClock()
+        cfg = settings_for(
+            vehicle_port(vehicle),
+            tmp_path,
+            urls=[
+                f"udpout:127.0.0.1:{vehicle_port(vehicle)}",
+                f"udpout:127.0.0.1:{vehicle_port(second)}",
+            ],
+        )
+        with Uplink(cfg, STATION, clock=clock, wall_clock=clock.wall) as up:
+            next_hb = clock.t
+            for i in range(180):  # 6 s at 30 fps; only the first vehicle heartbeats
+                if clock.t >= next_hb:
+                    vehicle.heartbeat()
+                    next_hb += 1.0
+                up.on_output(guidance_at(clock.t - 0.03, i), clock.t)
+                vehicle.drain(clock.t)
+                second.drain(clock.t)
+                clock.advance(1 / 30)
+        a, b = vehicle.of_type("GPS_INPUT"), second.of_type("GPS_INPUT")
+        assert a and [m.time_usec for m in a] == [m.time_usec for m in b]
+        ids = {m.get_msgbuf()[-13] for m in a}, {m.get_msgbuf()[-13] for m in b}
+        assert ids == ({0}, {1})
+    finally:
+        second.close()
+
+
 def test_nothing_but_heartbeat_while_disarmed_then_arm(
     vehicle: FakeVehicle, tmp_path: Path
 ) -> None:
