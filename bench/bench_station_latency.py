@@ -24,6 +24,7 @@ import tempfile
 import time
 import urllib.request
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import websockets
@@ -101,7 +102,7 @@ def main() -> int:
     base = f"http://127.0.0.1:{port}"
     try:
 
-        def health() -> dict:  # type: ignore[type-arg]
+        def health() -> dict[str, Any]:
             with urllib.request.urlopen(base + "/api/health", timeout=5) as r:
                 return dict(json.loads(r.read()))
 

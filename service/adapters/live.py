@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import collections
 import logging
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -37,8 +38,15 @@ from service.frame import Frame
 
 log = logging.getLogger(__name__)
 
+_USERINFO_RE = re.compile(r"([A-Za-z][A-Za-z0-9+.-]*://)[^/@\s]+@")
+
 MAX_ABANDONED_THREADS = 4  # stuck reads left behind before we stop opening new connections
 _FPS_WINDOW_S = 2.0
+
+
+def redact(text: str) -> str:
+    """Hide the user:password of any URL in text (camera URLs often carry credentials)."""
+    return _USERINFO_RE.sub(r"\1***@", text)
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,7 +105,7 @@ class LiveSource:
                 f"got {read_deadline_s}, {retry_initial_s}, {retry_max_s}"
             )
         self._opener = opener
-        self._name = name
+        self._name = redact(name)
         self._deadline_s = read_deadline_s
         self._retry_initial_s = retry_initial_s
         self._retry_max_s = retry_max_s
@@ -260,7 +268,7 @@ class LiveSource:
                 src.__enter__()
             except Exception as exc:  # any failure to open is retried; say why
                 self._open_failures += 1
-                self._last_error = f"open failed: {exc}"
+                self._last_error = redact(f"open failed: {exc}")
                 log.info("%s: %s; retry in %.2f s", self._name, self._last_error, backoff)
                 self._stop.wait(backoff)
                 backoff = min(2.0 * backoff, self._retry_max_s)
@@ -271,7 +279,7 @@ class LiveSource:
                 if got_frames:
                     backoff = self._retry_initial_s
             except Exception as exc:  # a dying source raises anything; reopen it
-                self._last_error = f"read failed: {exc}"
+                self._last_error = redact(f"read failed: {exc}")
                 log.info("%s: %s", self._name, self._last_error)
             finally:
                 with self._cond:

@@ -96,7 +96,7 @@ def live_source(settings: Settings, setup: CameraSetup) -> LiveSource:
     cs = settings.camera
     return LiveSource(
         setup.opener,
-        name=cs.source if setup.kind != "url" else "camera (url)",
+        name=cs.source,  # LiveSource redacts credentials in URLs
         read_deadline_s=cs.read_deadline_s,
         retry_initial_s=cs.retry_initial_s,
         retry_max_s=cs.retry_max_s,

@@ -16,6 +16,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from service.adapters.live import redact
 from service.errors import InputError
 from service.guidance.settings import PROFILES
 from service.settings import Settings, load_settings, source_kind
@@ -102,7 +103,7 @@ def describe(settings: Settings) -> str:
     links = ", ".join(settings.mavlink.urls) or "none"
     rec = str(settings.recorder.path) if settings.recorder.enabled else "off"
     return (
-        f"camera {settings.camera.source} ({source_kind(settings.camera.source)}), "
+        f"camera {redact(settings.camera.source)} ({source_kind(settings.camera.source)}), "
         f"bind {s.host}:{s.port}, token {token}, mavlink {links}, recorder {rec}"
     )
 

@@ -211,3 +211,22 @@ def test_health_before_any_frame_and_unopenable_source(tmp_path: Path) -> None:
         h = src.health()
     assert not h.healthy and h.frames == 0 and h.last_frame_age_s is None
     assert h.open_failures >= 1 and h.last_error is not None and "not found" in h.last_error
+
+
+def test_credentials_in_camera_urls_never_reach_health_or_logs() -> None:
+    def opener() -> FrameSource:
+        raise SourceError("camera rtsp://admin:s3cret@10.0.0.20/stream cannot be opened")
+
+    with LiveSource(
+        opener,
+        name="rtsp://admin:s3cret@10.0.0.20/stream",
+        read_deadline_s=0.05,
+        retry_initial_s=0.01,
+        retry_max_s=0.02,
+    ) as src:
+        with pytest.raises(SourceError) as err:
+            src.read()
+        time.sleep(0.05)
+        h = src.health()
+    assert "s3cret" not in str(err.value) and "s3cret" not in repr(h)
+    assert h.name == "rtsp://***@10.0.0.20/stream"
