@@ -45,6 +45,9 @@ from service.vision.foreground import (
 from service.vision.target import Candidate, Expectation, find_candidates, select_target
 from service.vision.wingtips import measure_wingtips
 
+# Refined span vs the blob's binary span: beyond this ratio the refinement ran off the wing.
+MAX_SPAN_REFINE_RATIO = 1.4
+
 
 @dataclass(frozen=True, slots=True)
 class ChainConfig:
@@ -60,10 +63,13 @@ class ChainConfig:
     min_range_m / max_range_m: plausible ranges (bound the span in pixels while searching);
     gate_scale / gate_margin_px: gated search window half size = scale * predicted span +
     margin; keep_margin_px: margin of the frozen background box around the target;
-    min_quality: measurements below are not used as fixes; span_noise_floor_px: added in
+    min_quality: measurements below are not used as fixes; min_aspect: smallest span /
+    thickness of a blob measured as a wing line; tip_iterations: refinement passes per tip;
+    span_noise_floor_px: added in
     quadrature to the span sigma (compression and shake; ~1 px measured on mp4v video);
     reinit_after_s: without a confirmed track for this long, the background is re-initialised;
-    tracker_gate_hits: fixes a track needs before the search is confined to its gate;
+    tracker_gate_hits: fixes a track needs before the search is confined to its gate (until
+    then every tentative_full_every-th frame searches the whole frame);
     tracker: the track stage.
     """
 
@@ -80,17 +86,20 @@ class ChainConfig:
     link_px: int = 5
     min_range_m: float = 15.0
     max_range_m: float = 6000.0
-    gate_scale: float = 1.0
-    gate_margin_px: float = 24.0
+    gate_scale: float = 0.65
+    gate_margin_px: float = 16.0
     keep_margin_px: int = 6
     keep_fill: str = "coons"
-    span_ratio: float = 1.2
+    span_ratio: float = 1.35
     span_slack_px: float = 3.0
     max_search_span_frac: float = 0.5
     min_quality: float = 0.05
     span_noise_floor_px: float = 1.0
+    min_aspect: float = 0.0
+    tip_iterations: int = 3
     reinit_after_s: float = 1.5
     tracker_gate_hits: int = 5
+    tentative_full_every: int = 4
     tracker: TrackStage = field(default_factory=CvTracker)
 
     def __post_init__(self) -> None:
@@ -243,8 +252,14 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     target = select_target(cands, _span_bounds(state, w), expect, high, prefer)
     if target is None:
         return None, None, noise
-    meas = measure_wingtips(diff, (x0, y0), target, sigma)
+    meas = measure_wingtips(diff, (x0, y0), target, sigma, cfg.tip_iterations)
     if meas is None or meas.quality < cfg.min_quality:
+        return target, None, noise
+    if target.aspect < cfg.min_aspect or not (
+        1.0 / MAX_SPAN_REFINE_RATIO < meas.span_px / target.span_px < MAX_SPAN_REFINE_RATIO
+    ):
+        # A compact blob is a fuselage whose thin wings are lost in noise or compression:
+        # its span would put the aircraft twice as far. Not a wingspan measurement.
         return target, None, noise
     # The white-noise model misses what compression and mast shake add frame to frame.
     sigma_span = math.hypot(meas.sigma_span_px, cfg.span_noise_floor_px)
@@ -274,10 +289,12 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     gate: BoxXYXY | None = None
     if track is not None:
         eg = _expectation(state, track, t_s, size_wh)
-        if eg is not None and track.hits >= cfg.tracker_gate_hits:
+        full = state.frames % cfg.tentative_full_every == 0
+        if eg is not None and (track.hits >= cfg.tracker_gate_hits or not full):
             expect, gate = eg
         elif eg is not None:
-            # Tentative: search the whole frame, so a false start cannot hide the aircraft.
+            # Tentative: now and then search the whole frame, so that a false start cannot
+            # hide the aircraft for long (every frame would cost a full search each time).
             prefer = eg[0]
 
     _target, meas, noise = _measure(state, bg, frame, gate, expect, prefer)

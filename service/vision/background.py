@@ -30,6 +30,8 @@ TEXTURE_WINDOW_PX = 64
 PLAIN_SKY_DENSITY = 0.03
 # Smallest residual (grey levels) that marks an object to erase from the first background.
 INIT_MIN_RESIDUAL = 6.0
+# Box size smoothing the border of a Coons-filled patch, pixels.
+CURVE_SMOOTH_PX = 9
 # sigma = MAD / 0.6745 for Gaussian noise.
 MAD_TO_SIGMA = 1.4826
 
@@ -147,10 +149,14 @@ def coons_fill(patch: F32Array) -> F32Array:
     h, w = patch.shape
     u = np.linspace(0.0, 1.0, w, dtype=np.float32)[None, :]
     v = np.linspace(0.0, 1.0, h, dtype=np.float32)[:, None]
-    top, bottom = patch[0:1, :], patch[h - 1 : h, :]
-    left, right = patch[:, 0:1], patch[:, w - 1 : w]
-    c00, c01 = patch[0, 0], patch[0, w - 1]
-    c10, c11 = patch[h - 1, 0], patch[h - 1, w - 1]
+    # Smooth the border first: a noisy border pixel would otherwise paint a streak straight
+    # across the patch, right through a wing line.
+    k = max(1, min(CURVE_SMOOTH_PX, h, w))
+    sm = np.asarray(cv2.blur(patch, (k, k), borderType=cv2.BORDER_REPLICATE), dtype=np.float32)
+    top, bottom = sm[0:1, :], sm[h - 1 : h, :]
+    left, right = sm[:, 0:1], sm[:, w - 1 : w]
+    c00, c01 = sm[0, 0], sm[0, w - 1]
+    c10, c11 = sm[h - 1, 0], sm[h - 1, w - 1]
     out = (
         (1 - v) * top
         + v * bottom

@@ -19,7 +19,7 @@ from service.vision.foreground import ForegroundMask
 FloatArray = npt.NDArray[np.float64]
 
 # Components examined per frame, largest contrast mass first (clouds can break into many).
-MAX_COMPONENTS = 40
+MAX_COMPONENTS = 16
 # Score bonus of a candidate that agrees with a tentative track.
 PREFER_BONUS = 2.0
 

@@ -157,7 +157,7 @@ def measure_wingtips(
     origin_xy: tuple[int, int],
     cand: Candidate,
     noise_sigma: float,
-    iterations: int = 3,
+    iterations: int = 2,
 ) -> WingspanMeasurement | None:
     """Refined tips of a candidate: tips_uv (2, 2), span and its sigma in pixels, quality 0..1.
 

@@ -1,0 +1,101 @@
+"""`track` time vs pure decode time on a 720p mp4v video (issue 2: ratio <= 1.5).
+
+    .venv/bin/python bench/bench_track.py [--video FILE --camera FILE] [--frames N]
+
+Without --video, renders the simulator's approach (`runway-tracker simulate approach
+--frames N`, 1280x720 mp4v) into a temporary folder first. Prints the decode-only time
+(OpenCV read loop through service.adapters.sources.VideoFileSource), the `track` time (the
+same decode + the core chain + the CSV, as the CLI runs it) and their ratio. Figures only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from service.adapters.sources import VideoFileSource
+
+
+def decode_only(video: Path) -> tuple[int, float]:
+    t0 = time.perf_counter()
+    n = 0
+    with VideoFileSource(video) as src:
+        while src.read() is not None:
+            n += 1
+    return n, time.perf_counter() - t0
+
+
+def track(video: Path, camera: Path, out: Path) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "service",
+            "track",
+            str(video),
+            "--camera",
+            str(camera),
+            "--wingspan",
+            "8.5",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        check=True,
+        capture_output=True,
+    )
+    return time.perf_counter() - t0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--video", type=Path)
+    ap.add_argument("--camera", type=Path)
+    ap.add_argument("--frames", type=int, default=300)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        video, camera = args.video, args.camera
+        if video is None:
+            d = Path(tmp) / "approach"
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "service",
+                    "simulate",
+                    "approach",
+                    "--out",
+                    str(d),
+                    "--frames",
+                    str(args.frames),
+                    "--seed",
+                    "1",
+                ],
+                check=True,
+                capture_output=True,
+            )
+            video, camera = d / "video.mp4", d / "camera.yaml"
+        if camera is None:
+            ap.error("--camera is required with --video")
+        n, t_dec = decode_only(video)
+        # Process start-up (imports) is part of what a user waits for; time it separately.
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import service.commands.track"], check=True)
+        t_import = time.perf_counter() - t0
+        t_trk = track(video, camera, Path(tmp) / "track.csv")
+    print(f"video            {video.name}: {n} frames")
+    print(f"decode only      {t_dec:7.2f} s  ({1e3 * t_dec / n:6.2f} ms/frame)")
+    print(f"track (CLI)      {t_trk:7.2f} s  ({1e3 * t_trk / n:6.2f} ms/frame)")
+    print(f"  of which start-up (python + imports) {t_import:.2f} s")
+    print(f"ratio track / decode            {t_trk / t_dec:5.2f}")
+    print(f"ratio without start-up          {(t_trk - t_import) / t_dec:5.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

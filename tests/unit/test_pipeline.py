@@ -1,0 +1,114 @@
+"""The chain's state/step contract on a synthetic approach built in code."""
+
+import numpy as np
+import pytest
+
+from calibration.camera_file import CameraIntrinsics
+from service.frame import Frame
+from service.pipeline import ChainConfig, ChainState, initial_state, reset_background, step
+from service.tracking.output import TrackOutput, TrackStatus
+from tests.unit.vision.synthetic import sky_with_aircraft
+
+CAM = CameraIntrinsics.from_fov(640, 360, 10.0)
+B = 8.5
+
+
+def _pos(t_s: float) -> np.ndarray:
+    return np.array([5.0 + 0.5 * t_s, -8.0, 320.0 - 30.0 * t_s])
+
+
+def _sequence(times: list[float], present: list[bool], seed: int = 5) -> list[Frame]:
+    rng = np.random.default_rng(seed)
+    return [
+        Frame(sky_with_aircraft(CAM, _pos(t) if p else None, B, rng=rng, noise_sigma=1.0), t, i)
+        for i, (t, p) in enumerate(zip(times, present, strict=True))
+    ]
+
+
+def _run(frames: list[Frame]) -> tuple[ChainState, list[TrackOutput]]:
+    state = initial_state(CAM, ChainConfig(wingspan_m=B))
+    outs = []
+    for f in frames:
+        state, out = step(state, f)
+        outs.append(out)
+    return state, outs
+
+
+@pytest.fixture(scope="module")
+def approach() -> tuple[ChainState, list[TrackOutput], list[float]]:
+    rng = np.random.default_rng(2)
+    # Irregular timestamps (a live camera): the filter must use them, not frame counts.
+    times = list(np.cumsum(np.r_[0.0, rng.uniform(0.025, 0.045, 39)]))
+    frames = _sequence(times, [i >= 2 for i in range(40)])
+    state, outs = _run(frames)
+    return state, outs, times
+
+
+def test_not_valid_before_consistent_fixes(approach) -> None:
+    _, outs, _ = approach
+    first = next(i for i, o in enumerate(outs) if o.valid)
+    assert first >= 2 + 4  # aircraft appears at frame 2; five fixes before valid
+    assert outs[0].status == TrackStatus.SEARCHING and outs[0].pos_cam_m is None
+
+
+def test_valid_positions_are_accurate(approach) -> None:
+    _, outs, times = approach
+    valid = [(o, t) for o, t in zip(outs, times, strict=True) if o.valid]
+    assert len(valid) >= 25
+    for o, t in valid:
+        assert o.pos_cam_m is not None and o.cov_cam_m2 is not None
+        truth = _pos(t)
+        assert abs(o.range_m - np.linalg.norm(truth)) < 0.005 * np.linalg.norm(truth)
+        assert o.measurement is not None and o.measurement.tips_uv.shape == (2, 2)
+        assert o.protection_level_m is not None and o.protection_level_m > 0
+    last = valid[-1][0]
+    assert last.vel_cam_mps is not None
+    assert last.vel_cam_mps[2] == pytest.approx(-30.0, abs=6.0)
+
+
+def test_gated_window_once_tracking(approach) -> None:
+    _, outs, _ = approach
+    gated = [o for o in outs if o.valid]
+    assert all(o.gate_xyxy is not None for o in gated)
+    x0, y0, x1, y1 = gated[-1].gate_xyxy  # type: ignore[misc]
+    assert (x1 - x0) * (y1 - y0) < 0.5 * 640 * 360
+
+
+def test_invalid_immediately_when_target_lost(approach) -> None:
+    state, _, times = approach
+    gone = _sequence([times[-1] + 0.033 * k for k in range(1, 4)], [False] * 3, seed=9)
+    for f in gone:
+        state, out = step(state, f)
+        assert not out.valid
+        assert out.fix is None
+
+
+def test_step_does_not_modify_its_input_state(approach) -> None:
+    state, _, times = approach
+    assert state.bg is not None
+    before = state.bg.mean.copy()
+    track_x = None if state.track is None else state.track.x.copy()
+    frame = _sequence([times[-1] + 0.05], [True], seed=4)[0]
+    for _ in range(6):  # across a background refresh
+        new, _ = step(state, frame)
+    assert new is not state
+    np.testing.assert_array_equal(state.bg.mean, before)
+    if track_x is not None and state.track is not None:
+        np.testing.assert_array_equal(state.track.x, track_x)
+
+
+def test_reset_background_keeps_the_track(approach) -> None:
+    state, _, _ = approach
+    reset = reset_background(state)
+    assert reset.bg is None and reset.keep_box is None
+    assert reset.track is state.track
+    frame = _sequence([100.0], [False])[0]
+    after, out = step(reset, frame)
+    assert after.bg is not None and after.bg.size_wh == (640, 360)
+    assert not out.valid
+
+
+def test_config_rejects_bad_wingspan() -> None:
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="wingspan_m"):
+            ChainConfig(wingspan_m=bad)
