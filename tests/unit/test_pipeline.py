@@ -34,31 +34,36 @@ def _run(frames: list[Frame]) -> tuple[ChainState, list[TrackOutput]]:
     return state, outs
 
 
+Approach = tuple[ChainState, list[TrackOutput], list[float]]
+
+
 @pytest.fixture(scope="module")
-def approach() -> tuple[ChainState, list[TrackOutput], list[float]]:
+def approach() -> Approach:
     rng = np.random.default_rng(2)
     # Irregular timestamps (a live camera): the filter must use them, not frame counts.
-    times = list(np.cumsum(np.r_[0.0, rng.uniform(0.025, 0.045, 39)]))
+    times = [float(t) for t in np.cumsum(np.r_[0.0, rng.uniform(0.025, 0.045, 39)])]
     frames = _sequence(times, [i >= 2 for i in range(40)])
     state, outs = _run(frames)
     return state, outs, times
 
 
-def test_not_valid_before_consistent_fixes(approach) -> None:
+def test_not_valid_before_consistent_fixes(approach: Approach) -> None:
     _, outs, _ = approach
     first = next(i for i, o in enumerate(outs) if o.valid)
     assert first >= 2 + 4  # aircraft appears at frame 2; five fixes before valid
     assert outs[0].status == TrackStatus.SEARCHING and outs[0].pos_cam_m is None
 
 
-def test_valid_positions_are_accurate(approach) -> None:
+def test_valid_positions_are_accurate(approach: Approach) -> None:
     _, outs, times = approach
     valid = [(o, t) for o, t in zip(outs, times, strict=True) if o.valid]
     assert len(valid) >= 25
     for o, t in valid:
         assert o.pos_cam_m is not None and o.cov_cam_m2 is not None
-        truth = _pos(t)
-        assert abs(o.range_m - np.linalg.norm(truth)) < 0.005 * np.linalg.norm(truth)
+        truth_m = float(np.linalg.norm(_pos(t)))
+        range_m = o.range_m
+        assert range_m is not None
+        assert abs(range_m - truth_m) < 0.005 * truth_m
         assert o.measurement is not None and o.measurement.tips_uv.shape == (2, 2)
         assert o.protection_level_m is not None and o.protection_level_m > 0
     last = valid[-1][0]
@@ -66,15 +71,17 @@ def test_valid_positions_are_accurate(approach) -> None:
     assert last.vel_cam_mps[2] == pytest.approx(-30.0, abs=6.0)
 
 
-def test_gated_window_once_tracking(approach) -> None:
+def test_gated_window_once_tracking(approach: Approach) -> None:
     _, outs, _ = approach
     gated = [o for o in outs if o.valid]
     assert all(o.gate_xyxy is not None for o in gated)
-    x0, y0, x1, y1 = gated[-1].gate_xyxy  # type: ignore[misc]
+    gate = gated[-1].gate_xyxy
+    assert gate is not None
+    x0, y0, x1, y1 = gate
     assert (x1 - x0) * (y1 - y0) < 0.5 * 640 * 360
 
 
-def test_invalid_immediately_when_target_lost(approach) -> None:
+def test_invalid_immediately_when_target_lost(approach: Approach) -> None:
     state, _, times = approach
     gone = _sequence([times[-1] + 0.033 * k for k in range(1, 4)], [False] * 3, seed=9)
     for f in gone:
@@ -83,7 +90,7 @@ def test_invalid_immediately_when_target_lost(approach) -> None:
         assert out.fix is None
 
 
-def test_step_does_not_modify_its_input_state(approach) -> None:
+def test_step_does_not_modify_its_input_state(approach: Approach) -> None:
     state, _, times = approach
     assert state.bg is not None
     before = state.bg.mean.copy()
@@ -97,7 +104,7 @@ def test_step_does_not_modify_its_input_state(approach) -> None:
         np.testing.assert_array_equal(state.track.x, track_x)
 
 
-def test_reset_background_keeps_the_track(approach) -> None:
+def test_reset_background_keeps_the_track(approach: Approach) -> None:
     state, _, _ = approach
     reset = reset_background(state)
     assert reset.bg is None and reset.keep_box is None
