@@ -83,7 +83,11 @@ def test_not_worse_than_baseline(measured: dict[str, dict[str, Any]], band: str)
         b, now = base["bands"][band][metric], measured[band][metric]
         if worse_than(now, b, higher, rel, abs_):
             failures.append(f"{band} {metric}: {now} vs baseline {b}")
-    assert not failures, "; ".join(failures)
+    assert not failures, (
+        "; ".join(failures)
+        + " -- if the change is a deliberate trade-off, regenerate the baseline: "
+        "python -m tests.integration.test_quality_baseline --write"
+    )
 
 
 def test_margin_rule() -> None:
