@@ -40,7 +40,7 @@ from service.pipeline import ChainConfig, initial_state, step  # noqa: E402
 from service.sim.output import simulate_to_dir  # noqa: E402
 from service.sim.render import Renderer  # noqa: E402
 from service.sim.scenario import Scenario, make_scenario  # noqa: E402
-from service.sim.site import build_station  # noqa: E402
+from service.sim.site import build_camera, build_station  # noqa: E402
 from service.tracking import integrity  # noqa: E402
 from service.tracking.filter import ApproachFilter  # noqa: E402
 from service.tracking.output import (  # noqa: E402
@@ -51,6 +51,8 @@ from service.tracking.output import (  # noqa: E402
 )
 from service.tracking.tracker import TrackState  # noqa: E402
 
+# Direction error that does not average out (mast shake ~0.12 px in the simulator), pixels.
+BEARING_FLOOR_PX = 0.15
 # name -> (simulator scenario, seed, overrides)
 SCENARIOS: dict[str, tuple[str, int, dict[str, Any]]] = {
     "approach": ("approach", 1, {}),
@@ -329,17 +331,23 @@ def main(argv: list[str] | None = None) -> int:
         "--tip-sigma-px noise (no rendering; the filter's own figures)",
     )  # fmt: skip
     ap.add_argument("--tip-sigma-px", type=float, default=0.2, help="oracle tip noise (px)")
+    ap.add_argument(
+        "--crab-known", action="store_true",
+        help="give the filter the scenario's crab angle (as a wind sensor would: crab = "
+        "asin(crosswind / airspeed)); without it the filter assumes no crab",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
-    icfg = integrity.IntegrityConfig()
     runs: dict[str, Run] = {}
     for name in [n for n in args.only.split(",") if n]:
         if name not in SCENARIOS:
             ap.error(f"unknown scenario {name!r}: expected one of {', '.join(SCENARIOS)}")
         scen, seed, over = SCENARIOS[name]
         sc = make_scenario(scen, seed=seed, **over)
-        filt = ApproachFilter(up_cam=_up_cam(sc))
+        crab = -math.radians(sc.crab_deg) if args.crab_known else 0.0
+        filt = ApproachFilter(up_cam=_up_cam(sc), crab_rad=crab)
+        icfg = integrity.IntegrityConfig(bearing_floor_rad=BEARING_FLOOR_PX / build_camera(sc).fx)
         t0 = time.perf_counter()
         if args.vision == "oracle":
             outs, truth = _oracle(sc, filt, icfg, args)
@@ -355,8 +363,9 @@ def main(argv: list[str] | None = None) -> int:
         fps = len(outs) / max(time.perf_counter() - t0, 1e-9)
         runs[name] = _score(name, outs, truth, fps)
         print(f"{name}: {len(outs)} frames at {fps:.1f} frames/s", file=sys.stderr)
-    print(f"vision: {args.vision}" + (f" (tip sigma {args.tip_sigma_px} px)"
-                                      if args.vision == "oracle" else ""))  # fmt: skip
+    tip = f" (tip sigma {args.tip_sigma_px} px)" if args.vision == "oracle" else ""
+    crab_txt = ", crab angle given (wind sensor)" if args.crab_known else ", crab unknown"
+    print(f"vision: {args.vision}{tip}{crab_txt}")
     print(report(runs))
     return 0
 

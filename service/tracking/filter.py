@@ -65,6 +65,8 @@ class FilterTrack(TrackState):
     n_updates: int = 0
 
 
+# Speed assumed for a track whose velocity is not yet known (only its direction matters).
+APPROACH_SPEED_MPS = 30.0
 # Fixes farther than this are not an aircraft on approach (and would overflow squares).
 MAX_RANGE_M = 1e6
 
@@ -230,11 +232,19 @@ class ApproachFilter:
     def _compensated(
         self, ft: FilterTrack, x: FloatArray, p: FloatArray, fix: CameraFix
     ) -> tuple[CameraFix, float | None, float]:
-        if not self.heading or ft.status not in (TrackStatus.CONFIRMED, TrackStatus.COASTING):
+        """The fix corrected for the wing's angle to the line of sight. Before the track is
+        confirmed its velocity means little: the aircraft is then taken to fly along the line
+        of sight (only the crab counts), so the correction does not jump at confirmation."""
+        if not self.heading:
             return fix, None, 1.0
+        up = np.asarray(self.up_cam)
+        vel, vel_cov = x[3:], p[3:, 3:]
+        if ft.status not in (TrackStatus.CONFIRMED, TrackStatus.COASTING):
+            u = fix.pos_cam_m / float(np.linalg.norm(fix.pos_cam_m))
+            vel, vel_cov = -APPROACH_SPEED_MPS * u, np.eye(3) * APPROACH_SPEED_MPS**2 * 0.01
         corr = heading_correction(
-            fix.pos_cam_m, x[3:], p[3:, 3:], up_cam=np.asarray(self.up_cam),
-            crab_rad=self.crab_rad, crab_sigma_rad=self.crab_sigma_rad,
+            fix.pos_cam_m, vel, vel_cov, up_cam=up, crab_rad=self.crab_rad,
+            crab_sigma_rad=self.crab_sigma_rad,
         )  # fmt: skip
         if corr is None:
             return fix, None, 1.0

@@ -45,7 +45,10 @@ class IntegrityConfig:
     """Alert limit AL = alert_limit_m + alert_limit_range_frac * range (metres);
     protection_k: PL multiplier of the largest 1-sigma axis; max_fix_age_s: oldest gated fix
     a valid output may rest on (100 ms = 3 frames at 30 fps); max_nis_avg: consistency
-    limit of the running NIS; max_frame_gap_s: frames older than this are stale."""
+    limit of the running NIS; max_frame_gap_s: frames older than this are stale;
+    bearing_floor_rad: 1-sigma direction error that does not average out over frames (mast
+    shake, residual distortion; e.g. 0.15 px / focal length), added across the line of sight
+    to the reported covariance."""
 
     alert_limit_m: float = 10.0
     alert_limit_range_frac: float = 0.1
@@ -53,6 +56,7 @@ class IntegrityConfig:
     max_fix_age_s: float = 0.07
     max_nis_avg: float = 12.0
     max_frame_gap_s: float = 0.08
+    bearing_floor_rad: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,6 +87,20 @@ def accuracies(pos_cam_m: FloatArray, cov_cam_m2: FloatArray) -> tuple[float, fl
     return sh, sv, sr
 
 
+def reported_cov(
+    pos_cam_m: FloatArray, cov_cam_m2: FloatArray, bearing_floor_rad: float
+) -> FloatArray:
+    """(3, 3) position covariance as reported: the filter's plus (R sigma_b)^2 across the
+    line of sight (a direction error the filter cannot average away)."""
+    p = np.asarray(pos_cam_m, dtype=np.float64)
+    r = float(np.linalg.norm(p))
+    c = np.asarray(cov_cam_m2, dtype=np.float64)
+    if not (bearing_floor_rad > 0.0 and r > 0.0):
+        return c.copy()
+    u = p / r
+    return np.asarray(c + (r * bearing_floor_rad) ** 2 * (np.eye(3) - np.outer(u, u)))
+
+
 def assess(track: TrackState | None, t_s: float, cfg: IntegrityConfig) -> IntegrityReport:
     """The integrity verdict for the track at time t_s (never raises)."""
     nan = math.nan
@@ -97,9 +115,10 @@ def _assess(track: TrackState | None, t_s: float, cfg: IntegrityConfig) -> Integ
     nan = math.nan
     if track is None:
         return IntegrityReport(nan, nan, nan, nan, nan, False, "no-track")
-    pos, cov = track.x[:3], track.p[:3, :3]
+    pos = track.x[:3]
     if not (np.all(np.isfinite(track.x)) and np.all(np.isfinite(track.p)) and pos[2] > 0):
         return IntegrityReport(nan, nan, nan, nan, nan, False, "non-finite")
+    cov = reported_cov(pos, track.p[:3, :3], cfg.bearing_floor_rad)
     sh, sv, sr = accuracies(pos, cov)
     lam = float(np.linalg.eigvalsh(0.5 * (cov + cov.T)).max())
     pl = cfg.protection_k * math.sqrt(max(lam, 0.0))
@@ -121,12 +140,16 @@ def _assess(track: TrackState | None, t_s: float, cfg: IntegrityConfig) -> Integ
 
 
 def apply(out: TrackOutput, track: TrackState | None, cfg: IntegrityConfig) -> TrackOutput:
-    """The chain's output with valid and protection_level_m set by the monitor."""
+    """The chain's output with valid, protection_level_m and (the reported) cov_cam_m2 set
+    by the monitor."""
     try:
         rep = assess(track, out.t_s, cfg)
         pl = rep.protection_level_m if math.isfinite(rep.protection_level_m) else None
+        cov = out.cov_cam_m2
+        if cov is not None and out.pos_cam_m is not None:
+            cov = reported_cov(out.pos_cam_m, cov, cfg.bearing_floor_rad)
         return replace(out, valid=bool(out.pos_cam_m is not None and rep.valid),
-                       protection_level_m=pl)  # fmt: skip
+                       protection_level_m=pl, cov_cam_m2=cov)  # fmt: skip
     except Exception:
         log.exception("integrity monitor failed")
         return replace(out, valid=False)
