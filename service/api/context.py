@@ -56,6 +56,7 @@ class StationContext:
                 None if self.runtime.uplink is None else self.runtime.uplink.status(),
                 self.station.geoid_separation_m,
                 self.clock(),
+                station_feeds_gps1="gps_input" in self.settings.mavlink.profiles,
             ),
         )
 
@@ -100,13 +101,32 @@ def jsonable(obj: Any) -> Any:
 
 
 def vehicle_gps(
-    uplink_status: Any, geoid_separation_m: float, now_s: float, max_age_s: float = 3.0
+    uplink_status: Any,
+    geoid_separation_m: float,
+    now_s: float,
+    max_age_s: float = 3.0,
+    *,
+    station_feeds_gps1: bool = False,
 ) -> schemas.Geodetic | None:
-    """The aircraft's own position from the uplink's downlink (GLOBAL_POSITION_INT, else
-    GPS_RAW_INT), when one newer than max_age_s was received."""
+    """The aircraft's own position from the uplink's downlink, when one newer than max_age_s
+    was received: GPS2_RAW first, then GLOBAL_POSITION_INT, then GPS_RAW_INT.
+
+    With the gps_input profile the autopilot's GPS1 (GPS_RAW_INT) and its fused estimate
+    (GLOBAL_POSITION_INT) are fed by this station, so comparing them with the camera track
+    would be circular: then only the vehicle's second receiver (GPS2_RAW) is used.
+    """
     if uplink_status is None:
         return None
-    for name in ("vehicle_global_position", "vehicle_gps"):
+    names = (
+        ("vehicle_gps2",)
+        if station_feeds_gps1
+        else (
+            "vehicle_gps2",
+            "vehicle_global_position",
+            "vehicle_gps",
+        )
+    )
+    for name in names:
         p = getattr(uplink_status, name, None)
         if p is None:
             continue

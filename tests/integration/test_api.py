@@ -12,6 +12,7 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -380,6 +381,12 @@ def test_vehicle_gps_comes_from_the_uplink_downlink() -> None:
     assert g is not None and (g.lat_deg, g.alt_m, g.alt_ellipsoid_m) == (35.1, 120.0, 146.0)
     assert vehicle_gps(status, 26.0, now_s=110.0) is None  # stale telemetry is not shown
     assert vehicle_gps(None, 26.0, 0.0) is None
+    # When the station feeds the autopilot's GPS1, only an independent GPS2 is a cross-check.
+    assert vehicle_gps(status, 26.0, now_s=100.0, station_feeds_gps1=True) is None
+    gps2 = VehiclePosition("GPS2_RAW", 35.2, 128.8, 110.0, t_s=99.5)
+    status2 = replace(status, vehicle_gps2=gps2)
+    g2 = vehicle_gps(status2, 26.0, now_s=100.0, station_feeds_gps1=True)
+    assert g2 is not None and g2.lat_deg == 35.2
     snap = _snapshot(_confirmed(10.0))
     t = track_view(
         snap, default_station(), now_s=10.1, alert_limit_m=40.0, stale_after_s=0.5, vehicle_gps=g
