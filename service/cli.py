@@ -15,37 +15,50 @@ EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
 
-# Modules with `register(subparsers: argparse._SubParsersAction) -> None`.
-COMMAND_MODULES: tuple[str, ...] = (
-    "service.commands.serve",
-    "service.commands.replay",
-    "calibration.cli",
-    "service.commands.simulate",
-    "service.commands.evaluate",
-    "service.commands.track",
-    "service.commands.dme_sim",
-    "service.commands.mark_range",
-)
+# Subcommand name -> module with `register(subparsers: argparse._SubParsersAction) -> None`.
+# Only the chosen command's module is imported, so `runway-tracker track` does not pay for
+# FastAPI, matplotlib or pymavlink; `--help` imports them all to list them.
+COMMANDS: dict[str, str] = {
+    "serve": "service.commands.serve",
+    "replay": "service.commands.replay",
+    "calibrate": "calibration.cli",
+    "simulate": "service.commands.simulate",
+    "evaluate": "service.commands.evaluate",
+    "track": "service.commands.track",
+    "dme-sim": "service.commands.dme_sim",
+    "mark-range": "service.commands.mark_range",
+}
+COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
+
+
+def _modules_for(argv: Sequence[str]) -> tuple[str, ...]:
+    """The modules to import: the chosen command's alone, or all (help, unknown command)."""
+    chosen = next((a for a in argv if not a.startswith("-")), None)
+    if chosen is not None and chosen in COMMANDS:
+        return (COMMANDS[chosen],)
+    return COMMAND_MODULES
 
 
 class _Parser(argparse.ArgumentParser):
     """argparse exits 2 on usage errors already; keep its one-line message."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     parser = _Parser(
         prog="runway-tracker",
         description="Monocular runway-side tracking of an approaching aircraft by its wingspan.",
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in COMMAND_MODULES:
+    modules = COMMAND_MODULES if argv is None else _modules_for(argv)
+    for name in modules:
         importlib.import_module(name).register(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     logging.basicConfig(
         level=logging.WARNING - 10 * min(args.verbose, 2),
