@@ -42,7 +42,13 @@ from service.vision.foreground import (
     foreground_mask,
     robust_noise_sigma,
 )
-from service.vision.target import Candidate, Expectation, find_candidates, select_target
+from service.vision.target import (
+    Candidate,
+    Expectation,
+    find_candidates,
+    score_candidate,
+    select_target,
+)
 from service.vision.wingtips import measure_wingtips
 
 # Refined span vs the blob's binary span: beyond this ratio the refinement ran off the wing.
@@ -69,7 +75,10 @@ class ChainConfig:
     quadrature to the span sigma (compression and shake; ~1 px measured on mp4v video);
     reinit_after_s: without a confirmed track for this long, the background is re-initialised;
     tracker_gate_hits: fixes a track needs before the search is confined to its gate (until
-    then every tentative_full_every-th frame searches the whole frame);
+    then every tentative_full_every-th frame searches the whole frame, and afterwards every
+    confirmed_full_every-th; 0 = never); consistency_fixes / max_range_scatter: a confirmed
+    track is valid only while the robust scatter and median of its last fixes' relative range
+    residuals stay below max_range_scatter;
     tracker: the track stage.
     """
 
@@ -100,6 +109,9 @@ class ChainConfig:
     reinit_after_s: float = 1.5
     tracker_gate_hits: int = 5
     tentative_full_every: int = 4
+    confirmed_full_every: int = 15
+    consistency_fixes: int = 15
+    max_range_scatter: float = 0.05
     tracker: TrackStage = field(default_factory=CvTracker)
 
     def __post_init__(self) -> None:
@@ -114,7 +126,8 @@ class ChainState:
     bg: None until the first frame; track: None while searching; last_t_s: timestamp of the
     previous frame (None before the first); keep_box: the target's box frozen in the
     background; frames: frames stepped so far; unconfirmed_since_s: since when there has
-    been no confirmed track (None while there is one).
+    been no confirmed track (None while there is one); range_residuals: the last fixes'
+    relative range residuals against the track (the consistency test of `valid`).
     """
 
     cam: CameraIntrinsics
@@ -125,6 +138,7 @@ class ChainState:
     keep_box: BoxXYXY | None = None
     frames: int = 0
     unconfirmed_since_s: float | None = None
+    range_residuals: tuple[float, ...] = ()
 
 
 def initial_state(cam: CameraIntrinsics, cfg: ChainConfig) -> ChainState:
@@ -289,32 +303,76 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     gate: BoxXYXY | None = None
     if track is not None:
         eg = _expectation(state, track, t_s, size_wh)
-        full = state.frames % cfg.tentative_full_every == 0
-        if eg is not None and (track.hits >= cfg.tracker_gate_hits or not full):
+        tentative = track.hits < cfg.tracker_gate_hits
+        every = cfg.tentative_full_every if tentative else cfg.confirmed_full_every
+        full = every > 0 and state.frames % every == 0
+        if eg is not None and not full:
             expect, gate = eg
         elif eg is not None:
-            # Tentative: now and then search the whole frame, so that a false start cannot
-            # hide the aircraft for long (every frame would cost a full search each time).
+            # Now and then search the whole frame, so that a false lock cannot hide the
+            # aircraft for long (every frame would cost a full search each time).
             prefer = eg[0]
 
-    _target, meas, noise = _measure(state, bg, frame, gate, expect, prefer)
+    target, meas, noise = _measure(state, bg, frame, gate, expect, prefer)
     fix: CameraFix | None = None
     if meas is not None:
         fix = fix_from_measurement(state.cam, meas, cfg.wingspan_m, t_s)
-    new_track = cfg.tracker.advance(track, fix, t_s)
+    switch = (
+        prefer is not None
+        and target is not None
+        and fix is not None
+        and score_candidate(target, _span_bounds(state, size_wh[0]), prefer) is None
+    )
+    # A whole-frame search found a better target than the track's (even with the track's
+    # bonus): the track was following something else. Start again on the new target.
+    new_track = cfg.tracker.advance(None if switch else track, fix, t_s)
 
     keep = _track_box(state, new_track, size_wh)
     bg = _maybe_update_background(
         state, bg=bg, frame=frame, keep=keep, noise=noise, noise_is_fresh=gate is None
     )
 
-    out = _output(frame, t_s=t_s, track=new_track, meas=meas, fix=fix, gate=gate)
+    scatter = _recent_scatter(state, new_track, fix, restarted=switch or new_track is not track)
+    consistent = _consistent(scatter, cfg)
+    out = _output(
+        frame, t_s=t_s, track=new_track, meas=meas, fix=fix, gate=gate, consistent=consistent
+    )
     if new_track is not None and new_track.status == TrackStatus.CONFIRMED:
         unconfirmed_since = None
     new_state = ChainState(
-        state.cam, cfg, bg, new_track, t_s, keep, state.frames + 1, unconfirmed_since
+        state.cam, cfg, bg, new_track, t_s, keep, state.frames + 1, unconfirmed_since, scatter
     )
     return new_state, out
+
+
+def _recent_scatter(
+    state: ChainState, track: TrackState | None, fix: CameraFix | None, *, restarted: bool
+) -> tuple[float, ...]:
+    """The last fixes' relative range residuals r_meas / r_track - 1 (newest last)."""
+    if track is None:
+        return ()
+    hist = () if restarted and track.hits <= 1 else state.range_residuals
+    if fix is None:
+        return hist
+    r_track = float(np.linalg.norm(track.x[:3]))
+    res = fix.range_m / max(r_track, 1e-6) - 1.0
+    return (*hist, res)[-state.cfg.consistency_fixes :]
+
+
+def _consistent(residuals: tuple[float, ...], cfg: ChainConfig) -> bool:
+    """The track stands behind its position only if its recent fixes agree with it.
+
+    Robust scatter (1.4826 MAD) and median of the relative range residuals over the last
+    consistency_fixes fixes both below max_range_scatter. At long range, where thin wings
+    come and go in noise and compression, the measured span jumps by tens of percent from
+    frame to frame: the filtered position is then not trustworthy, however smooth it looks.
+    """
+    if len(residuals) < cfg.consistency_fixes // 2:
+        return False
+    r = np.asarray(residuals)
+    med = float(np.median(r))
+    mad = 1.4826 * float(np.median(np.abs(r - med)))
+    return mad < cfg.max_range_scatter and abs(med) < cfg.max_range_scatter
 
 
 def _maybe_update_background(
@@ -350,6 +408,7 @@ def _output(
     meas: WingspanMeasurement | None,
     fix: CameraFix | None,
     gate: BoxXYXY | None,
+    consistent: bool = True,
 ) -> TrackOutput:
     if track is None:
         return TrackOutput(
@@ -359,7 +418,7 @@ def _output(
     return TrackOutput(
         seq=frame.seq,
         t_s=t_s,
-        valid=track.status == TrackStatus.CONFIRMED,
+        valid=track.status == TrackStatus.CONFIRMED and consistent,
         status=track.status,
         pos_cam_m=track.x[:3].copy(),
         vel_cam_mps=track.x[3:].copy(),

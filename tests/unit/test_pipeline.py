@@ -73,12 +73,14 @@ def test_valid_positions_are_accurate(approach: Approach) -> None:
 
 def test_gated_window_once_tracking(approach: Approach) -> None:
     _, outs, _ = approach
-    gated = [o for o in outs if o.valid]
-    assert all(o.gate_xyxy is not None for o in gated)
-    gate = gated[-1].gate_xyxy
-    assert gate is not None
-    x0, y0, x1, y1 = gate
-    assert (x1 - x0) * (y1 - y0) < 0.5 * 640 * 360
+    valid = [o for o in outs if o.valid]
+    gated = [o for o in valid if o.gate_xyxy is not None]
+    # All but the periodic whole-frame checks search a small window around the prediction.
+    assert len(gated) >= 0.8 * len(valid)
+    for o in gated:
+        assert o.gate_xyxy is not None
+        x0, y0, x1, y1 = o.gate_xyxy
+        assert (x1 - x0) * (y1 - y0) < 0.5 * 640 * 360
 
 
 def test_invalid_immediately_when_target_lost(approach: Approach) -> None:
