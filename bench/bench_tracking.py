@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 import sys
@@ -26,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,6 +45,7 @@ from service.sim.scenario import Scenario, make_scenario  # noqa: E402
 from service.sim.site import build_camera, build_station  # noqa: E402
 from service.tracking import integrity  # noqa: E402
 from service.tracking.filter import ApproachFilter  # noqa: E402
+from service.tracking.heading import yaw_from_fin  # noqa: E402
 from service.tracking.output import (  # noqa: E402
     CameraFix,
     TrackOutput,
@@ -51,6 +54,8 @@ from service.tracking.output import (  # noqa: E402
 )
 from service.tracking.tracker import TrackState  # noqa: E402
 
+# The simulator's light-sport aircraft: fin top 3.83 m behind the wing tips (8.5 m span).
+FIN_ARM_M = 3.83
 # Direction error that does not average out (mast shake ~0.12 px in the simulator), pixels.
 BEARING_FLOOR_PX = 0.15
 # name -> (simulator scenario, seed, overrides)
@@ -171,6 +176,7 @@ def _oracle(
     """The filter on fixes from the simulator's true tips plus Gaussian tip noise and the
     camera's jitter (no rendering): what the filter does with clean, honest measurements."""
     ren = Renderer(sc)
+    far = Renderer(dataclasses.replace(sc, start_range_m=29000.0, end_range_m=28000.0))
     rng = np.random.default_rng([sc.seed, 4])
     n = sc.n_frames if args.frames is None else min(args.frames, sc.n_frames)
     sig_tip = float(args.tip_sigma_px)
@@ -187,9 +193,32 @@ def _oracle(
             tips = tips[np.argsort(tips[:, 0])]
             m = WingspanMeasurement(tips, float(np.linalg.norm(tips[1] - tips[0])), sig_span, 1.0)
             fix = fix_from_measurement(ren.cam, m, sc.wingspan_m, tr.t_s)
+            if fix is not None and args.image_yaw:
+                fix = _with_image_yaw(ren, far, i, tips, fix, sc.wingspan_m)
         track = filt.advance(track, fix, tr.t_s)
         outs.append((integrity.apply(_out_for(i, tr.t_s, track, fix), track, icfg), track))
     return outs, Truth(pos, rngs, vis, np.nan_to_num(span))
+
+
+def _with_image_yaw(
+    ren: Renderer, far: Renderer, i: int, tips: np.ndarray, fix: CameraFix, wingspan_m: float
+) -> CameraFix:
+    """The fix with the yaw the fin shows in the rendered frame, against an ideal background
+    (the same scene with the aircraft 28 km away, next frame's sensor noise)."""
+    img = cv2.cvtColor(ren.render(i)[0], cv2.COLOR_BGR2GRAY).astype(np.float64)
+    bg = cv2.cvtColor(far.render(i + 1)[0], cv2.COLOR_BGR2GRAY).astype(np.float64)
+    c = tips.mean(axis=0)
+    span = float(np.linalg.norm(tips[1] - tips[0]))
+    h, w = img.shape
+    x0, y0 = int(max(0, c[0] - 0.8 * span)), int(max(0, c[1] - 0.6 * span))
+    x1, y1 = int(min(w, c[0] + 0.8 * span)), int(min(h, c[1] + 0.6 * span))
+    diff = (img - bg)[y0:y1, x0:x1]
+    noise = max(1.4826 * float(np.median(np.abs(img - bg)[:64, :64])), 0.5)
+    yaw = yaw_from_fin(diff, (x0, y0), tips, noise, wingspan_m, FIN_ARM_M * wingspan_m / 8.5)
+    if yaw is None:
+        return fix
+    return dataclasses.replace(fix, yaw_img_rad=yaw.yaw_rel_los_rad,
+                               sigma_yaw_img_rad=yaw.sigma_rad)  # fmt: skip
 
 
 def _out_for(i: int, t: float, track: TrackState | None, fix: CameraFix | None) -> TrackOutput:
@@ -332,6 +361,10 @@ def main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     ap.add_argument("--tip-sigma-px", type=float, default=0.2, help="oracle tip noise (px)")
     ap.add_argument(
+        "--image-yaw", action="store_true",
+        help="oracle: also measure the yaw from the fin in the rendered frame (renders)",
+    )  # fmt: skip
+    ap.add_argument(
         "--crab-known", action="store_true",
         help="give the filter the scenario's crab angle (as a wind sensor would: crab = "
         "asin(crosswind / airspeed)); without it the filter assumes no crab",
@@ -365,6 +398,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: {len(outs)} frames at {fps:.1f} frames/s", file=sys.stderr)
     tip = f" (tip sigma {args.tip_sigma_px} px)" if args.vision == "oracle" else ""
     crab_txt = ", crab angle given (wind sensor)" if args.crab_known else ", crab unknown"
+    if args.image_yaw:
+        crab_txt += ", image yaw from the fin (ideal background)"
     print(f"vision: {args.vision}{tip}{crab_txt}")
     print(report(runs))
     return 0

@@ -52,7 +52,9 @@ class FilterTrack(TrackState):
     the smoother's segment key); last_fix_pos_m: (3,) previous fix position (frozen-frame
     test); nis_avg: exponentially averaged normalised innovation squared (3 = consistent);
     lost_since_s: when it went lost (None otherwise); yaw_rel_los_rad: the heading
-    correction's yaw last applied (None = not applied); heading_factor: its cos(psi).
+    correction's yaw last applied (None = not applied); heading_factor: its cos(psi);
+    crab_rad / crab_var_rad2: the crab estimated from the image yaw (image yaw minus the yaw
+    the velocity implies; a slowly varying random walk), None variance = never measured.
     """
 
     streak: int = 0
@@ -63,6 +65,8 @@ class FilterTrack(TrackState):
     yaw_rel_los_rad: float | None = None
     heading_factor: float = 1.0
     n_updates: int = 0
+    crab_rad: float = 0.0
+    crab_var_rad2: float | None = None
 
 
 # Speed assumed for a track whose velocity is not yet known (only its direction matters).
@@ -143,7 +147,9 @@ class ApproachFilter:
     Mahalanobis distance (3 dof); max_rejects: consecutive rejected fixes that restart the
     track; meas_sigma_scale: multiplies the fix's 1-sigma (vision's sigma calibration);
     heading: apply the heading correction; crab_rad / crab_sigma_rad: assumed crab and its
-    allowance; nis_alpha: weight of the newest NIS in its running average.
+    allowance; nis_alpha: weight of the newest NIS in its running average; crab_q_rad2ps:
+    random-walk rate of the image-estimated crab (rad^2/s); crab_gate_rad: image yaws
+    farther than this from the crab estimate (once settled) are ignored.
     """
 
     q_along_m2ps3: float = 0.05
@@ -161,6 +167,8 @@ class ApproachFilter:
     crab_rad: float = 0.0
     crab_sigma_rad: float = 0.0
     nis_alpha: float = 0.05
+    crab_q_rad2ps: float = 3e-4
+    crab_gate_rad: float = 0.1
     up_cam: tuple[float, float, float] = (float(UP_CAM[0]), float(UP_CAM[1]), float(UP_CAM[2]))
 
     # -- TrackStage -------------------------------------------------------------------------
@@ -205,15 +213,21 @@ class ApproachFilter:
     # -- pieces -----------------------------------------------------------------------------
 
     def start(self, fix: CameraFix, t_s: float) -> FilterTrack:
-        """A tentative track on one fix, at rest with a wide velocity prior."""
+        """A tentative track on one (heading-corrected) fix, at rest with a wide velocity
+        prior."""
         x = np.concatenate([fix.pos_cam_m, np.zeros(3)])
         p = np.zeros((6, 6))
         p[:3, :3] = fix.cov_cam_m2 * self.meas_sigma_scale**2
         p[3:, 3:] = np.eye(3) * self.init_vel_sigma_mps**2
+        bare = FilterTrack(x, p, t_s, TrackStatus.TENTATIVE, 1, 0, t_s, 0)
+        fixc, yaw, factor, crab, crab_var = self._compensated(bare, x, p, fix, 0.0)
+        x[:3] = fixc.pos_cam_m
+        p[:3, :3] = fixc.cov_cam_m2 * self.meas_sigma_scale**2
         status = TrackStatus.CONFIRMED if self.confirm_hits <= 1 else TrackStatus.TENTATIVE
         return FilterTrack(
             x, p, t_s, status, 1, 0, t_s, 0,
             streak=1, started_t_s=t_s, last_fix_pos_m=fix.pos_cam_m.copy(), n_updates=1,
+            yaw_rel_los_rad=yaw, heading_factor=factor, crab_rad=crab, crab_var_rad2=crab_var,
         )  # fmt: skip
 
     def _adopt(self, track: TrackState) -> FilterTrack:
@@ -229,32 +243,60 @@ class ApproachFilter:
         q = process_noise(dt, track.x[:3], self.q_along_m2ps3, self.q_cross_m2ps3)
         return f @ track.x, f @ track.p @ f.T + q
 
+    def _crab(
+        self, ft: FilterTrack, fix: CameraFix, vel: FloatArray, vel_cov: FloatArray, dt_s: float
+    ) -> tuple[float, float | None]:
+        """The crab estimate after this fix's image yaw (scalar Kalman filter)."""
+        crab, var = ft.crab_rad, ft.crab_var_rad2
+        if var is not None:
+            var += self.crab_q_rad2ps * dt_s
+        yi, si = fix.yaw_img_rad, fix.sigma_yaw_img_rad
+        if yi is None or si is None or not (math.isfinite(yi) and math.isfinite(si) and si > 0):
+            return crab, var
+        geo = heading_correction(fix.pos_cam_m, vel, vel_cov, up_cam=np.asarray(self.up_cam))
+        if geo is None:
+            return crab, var
+        z = yi - geo.yaw_rel_los_rad
+        if var is None:
+            return z, si * si
+        if var < (0.5 * self.crab_gate_rad) ** 2 and abs(z - crab) > self.crab_gate_rad:
+            return crab, var
+        k = var / (var + si * si)
+        return crab + k * (z - crab), (1.0 - k) * var
+
     def _compensated(
-        self, ft: FilterTrack, x: FloatArray, p: FloatArray, fix: CameraFix
-    ) -> tuple[CameraFix, float | None, float]:
-        """The fix corrected for the wing's angle to the line of sight. Before the track is
-        confirmed its velocity means little: the aircraft is then taken to fly along the line
-        of sight (only the crab counts), so the correction does not jump at confirmation."""
+        self, ft: FilterTrack, x: FloatArray, p: FloatArray, fix: CameraFix, dt_s: float
+    ) -> tuple[CameraFix, float | None, float, float, float | None]:
+        """The fix corrected for the wing's angle to the line of sight, and the crab state.
+
+        Before the track is confirmed its velocity means little: the aircraft is then taken
+        to fly along the line of sight (only the crab counts), so the correction does not
+        jump at confirmation."""
         if not self.heading:
-            return fix, None, 1.0
+            return fix, None, 1.0, ft.crab_rad, ft.crab_var_rad2
         up = np.asarray(self.up_cam)
         vel, vel_cov = x[3:], p[3:, 3:]
         if ft.status not in (TrackStatus.CONFIRMED, TrackStatus.COASTING):
             u = fix.pos_cam_m / float(np.linalg.norm(fix.pos_cam_m))
             vel, vel_cov = -APPROACH_SPEED_MPS * u, np.eye(3) * APPROACH_SPEED_MPS**2 * 0.01
+        crab, crab_var = self._crab(ft, fix, vel, vel_cov, dt_s)
+        offset, sig = 0.0, self.crab_sigma_rad
+        if crab_var is not None:
+            offset, sig = crab, math.sqrt(crab_var)
         corr = heading_correction(
             fix.pos_cam_m, vel, vel_cov, up_cam=up, crab_rad=self.crab_rad,
-            crab_sigma_rad=self.crab_sigma_rad,
+            crab_sigma_rad=sig, yaw_offset_rad=offset,
         )  # fmt: skip
         if corr is None:
-            return fix, None, 1.0
-        return compensate_fix(fix, corr), corr.yaw_rel_los_rad, corr.factor
+            return fix, None, 1.0, crab, crab_var
+        return compensate_fix(fix, corr), corr.yaw_rel_los_rad, corr.factor, crab, crab_var
 
     def _try_update(
         self, ft: FilterTrack, x: FloatArray, p: FloatArray, raw: CameraFix, t_s: float
     ) -> FilterTrack | None:
         """The updated track, or None when the fix falls outside the gate."""
-        fix, yaw, factor = self._compensated(ft, x, p, raw)
+        dt = max(0.0, t_s - ft.t_s)
+        fix, yaw, factor, crab, crab_var = self._compensated(ft, x, p, raw, dt)
         jac_fix = measurement_jacobian(fix.pos_cam_m)
         r = jac_fix @ fix.cov_cam_m2 @ jac_fix.T * self.meas_sigma_scale**2
         z = measurement(fix.pos_cam_m)
@@ -284,7 +326,7 @@ class ApproachFilter:
             x_new, 0.5 * (p_new + p_new.T), t_s, status, hits, 0, t_s, 0,
             streak=streak, started_t_s=ft.started_t_s, last_fix_pos_m=raw.pos_cam_m.copy(),
             nis_avg=nis_avg, lost_since_s=None, yaw_rel_los_rad=yaw, heading_factor=factor,
-            n_updates=ft.n_updates + 1,
+            n_updates=ft.n_updates + 1, crab_rad=crab, crab_var_rad2=crab_var,
         )  # fmt: skip
 
     def _status_after_hit(self, ft: FilterTrack, streak: int) -> TrackStatus:
@@ -317,7 +359,8 @@ class ApproachFilter:
             x, p, t_s, status, hits, misses, ft.last_fix_t_s, rejects,
             streak=0, started_t_s=ft.started_t_s, last_fix_pos_m=ft.last_fix_pos_m,
             nis_avg=ft.nis_avg, lost_since_s=lost_since, yaw_rel_los_rad=ft.yaw_rel_los_rad,
-            heading_factor=ft.heading_factor, n_updates=ft.n_updates,
+            heading_factor=ft.heading_factor, n_updates=ft.n_updates, crab_rad=ft.crab_rad,
+            crab_var_rad2=ft.crab_var_rad2,
         )  # fmt: skip
 
 

@@ -80,9 +80,11 @@ def heading_correction(
     crab_rad: float = 0.0,
     crab_sigma_rad: float = 0.0,
     min_speed_mps: float = 5.0,
+    yaw_offset_rad: float = 0.0,
 ) -> HeadingCorrection | None:
     """The range factor c = cos(psi) (see the module docstring) or None if the track's
-    velocity cannot tell where the wing points (too slow, non-finite)."""
+    velocity cannot tell where the wing points (too slow, non-finite). yaw_offset_rad is
+    added to psi (a crab estimated from the image); crab_sigma_rad is its 1-sigma."""
     pos = np.asarray(pos_cam_m, dtype=np.float64)
     vel = np.asarray(vel_cam_mps, dtype=np.float64)
     cov = np.asarray(vel_cov_m2ps2, dtype=np.float64)
@@ -96,9 +98,10 @@ def heading_correction(
     if d is None:
         return None
     u = pos / r
-    s = float(np.clip(d @ u, -1.0, 1.0))
-    psi = math.asin(s)
-    factor = math.sqrt(max(1.0 - s * s, 0.0))
+    if not math.isfinite(yaw_offset_rad):
+        return None
+    psi = math.asin(float(np.clip(d @ u, -1.0, 1.0))) + yaw_offset_rad
+    factor = max(math.cos(psi), 0.0)
     # Direction of the velocity: its cross-velocity spread over the speed (radians).
     vhat = vel / speed
     cross_var = float(np.trace(cov) - vhat @ cov @ vhat)
@@ -126,3 +129,91 @@ def compensate_fix(fix: CameraFix, corr: HeadingCorrection) -> CameraFix:
         range_m=float(r),
         sigma_range_m=float(sigma_r),
     )
+
+
+@dataclass(frozen=True, slots=True)
+class ImageYaw:
+    """Yaw of the wing to the plane perpendicular to the line of sight, seen in the image.
+
+    yaw_rel_los_rad: psi (same sign as HeadingCorrection's); sigma_rad: its 1-sigma;
+    offset_px: the fin top's offset from the tip midpoint along the wing line; n_px: pixels
+    that located it."""
+
+    yaw_rel_los_rad: float
+    sigma_rad: float
+    offset_px: float
+    n_px: int
+
+
+def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
+    diff: FloatArray,
+    origin_xy: tuple[int, int],
+    tips_uv: FloatArray,
+    noise_sigma: float,
+    wingspan_m: float,
+    fin_arm_m: float,
+    k_sigma: float = 4.0,
+) -> ImageYaw | None:
+    """psi from where the fin stands between the wing tips (issue 4's image cue to a crab).
+
+    Nearly head-on, the top of the fin, fin_arm_m behind the wing tips, appears offset from
+    the tip midpoint along the wing line by -fin_arm sin(psi) while the half span shrinks to
+    (b / 2) cos(psi), so
+
+        tan(psi) = (offset / span) * b / fin_arm
+
+    (measured along the wing line in the image, so bank largely cancels). The fin is the
+    narrow peak of the silhouette's height profile above the wing line (pixels of
+    |diff| > k sigma within 0.45 span of the midpoint): the column of greatest prominence
+    over the profile 6 % of the span to either side (a prop disc or canopy is a broad dome).
+    diff: (h, w) difference image (frame - background), origin_xy its top-left pixel;
+    tips_uv: (2, 2) pixel tips. None when the silhouette does not show a fin.
+    """
+    d = np.asarray(diff, dtype=np.float64)
+    tips = np.asarray(tips_uv, dtype=np.float64)
+    if d.ndim != 2 or tips.shape != (2, 2) or not np.all(np.isfinite(tips)):
+        return None
+    if not (noise_sigma > 0 and wingspan_m > 0 and fin_arm_m > 0):
+        return None
+    vec = tips[1] - tips[0]
+    span = float(np.linalg.norm(vec))
+    if not span >= 12.0:
+        return None  # a fin of a few pixels at most: nothing to see
+    e = vec / span
+    up = np.array([e[1], -e[0]])
+    if up[1] > 0:
+        up = -up
+    mid = 0.5 * (tips[0] + tips[1]) - np.asarray(origin_xy, dtype=np.float64)
+    vs, us = np.nonzero(np.abs(d) > k_sigma * noise_sigma)
+    if len(us) < 3:
+        return None
+    rel = np.column_stack([us, vs]).astype(np.float64) - mid
+    s = rel @ e
+    h = rel @ up
+    keep = (np.abs(s) < 0.3 * span) & (h > -0.1 * span) & (h < 0.35 * span)
+    if int(keep.sum()) < 3:
+        return None
+    # Height profile of the silhouette along the wing line, 1 px bins.
+    n_bins = int(0.6 * span) + 1
+    idx = np.clip(np.floor(s[keep] + 0.3 * span).astype(int), 0, n_bins - 1)
+    prof = np.full(n_bins, -0.1 * span)
+    np.maximum.at(prof, idx, h[keep])
+    # The fin is a narrow peak: its prominence over the profile w to either side.
+    w = max(2, round(0.06 * span))
+    pad = np.concatenate([np.full(w, prof[0]), prof, np.full(w, prof[-1])])
+    prom = prof - 0.5 * (pad[:n_bins] + pad[2 * w :])
+    j = int(np.argmax(prom))
+    if not (prom[j] > max(0.03 * span, 1.5) and prof[j] > 0.05 * span):
+        return None
+    lo, hi = max(0, j - w), min(n_bins, j + w + 1)
+    near = np.arange(lo, hi)
+    top = near[prof[lo:hi] > prof[j] - max(0.02 * span, 1.0)]
+    n = len(top)
+    offset = float(np.mean(top)) - 0.3 * span + 0.5
+    sigma_off = math.hypot(0.5, float(np.std(top)) / math.sqrt(n))
+    tan_psi = offset / span * wingspan_m / fin_arm_m
+    if not abs(tan_psi) < 1.0:
+        return None
+    psi = math.atan(tan_psi)
+    sigma = (sigma_off / span) * (wingspan_m / fin_arm_m) * math.cos(psi) ** 2
+    return ImageYaw(psi, sigma, offset, n)

@@ -50,6 +50,11 @@ class CameraFix:
     cov_cam_m2: FloatArray
     range_m: float
     sigma_range_m: float
+    # The wing's yaw to the plane perpendicular to the line of sight measured in the image
+    # (fin offset between the tips, service.tracking.heading.yaw_from_fin) and its 1-sigma,
+    # radians; None when the image did not show it.
+    yaw_img_rad: float | None = None
+    sigma_yaw_img_rad: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
