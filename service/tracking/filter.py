@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -53,8 +54,9 @@ class FilterTrack(TrackState):
     test); nis_avg: exponentially averaged normalised innovation squared (3 = consistent);
     lost_since_s: when it went lost (None otherwise); yaw_rel_los_rad: the heading
     correction's yaw last applied (None = not applied); heading_factor: its cos(psi);
-    crab_rad / crab_var_rad2: the crab estimated from the image yaw (image yaw minus the yaw
-    the velocity implies; a slowly varying random walk), None variance = never measured.
+    crab_rad / crab_var_rad2: the yaw to the line of sight estimated from the image yaws
+    (a random walk carried forward by the change of the velocity-implied yaw geo_yaw_rad),
+    None variance = never measured.
     """
 
     streak: int = 0
@@ -67,8 +69,13 @@ class FilterTrack(TrackState):
     n_updates: int = 0
     crab_rad: float = 0.0
     crab_var_rad2: float | None = None
+    geo_yaw_rad: float | None = None
+    geo_from_track: bool = False
 
 
+# The track's velocity defines the wing's direction once it is this fast and this certain.
+MIN_HEADING_SPEED_MPS = 5.0
+MAX_HEADING_VEL_SIGMA_MPS = 5.0
 # Speed assumed for a track whose velocity is not yet known (only its direction matters).
 APPROACH_SPEED_MPS = 30.0
 # Fixes farther than this are not an aircraft on approach (and would overflow squares).
@@ -220,14 +227,14 @@ class ApproachFilter:
         p[:3, :3] = fix.cov_cam_m2 * self.meas_sigma_scale**2
         p[3:, 3:] = np.eye(3) * self.init_vel_sigma_mps**2
         bare = FilterTrack(x, p, t_s, TrackStatus.TENTATIVE, 1, 0, t_s, 0)
-        fixc, yaw, factor, crab, crab_var = self._compensated(bare, x, p, fix, 0.0)
+        fixc, yaw, factor, extra = self._compensated(bare, x, p, fix, 0.0)
         x[:3] = fixc.pos_cam_m
         p[:3, :3] = fixc.cov_cam_m2 * self.meas_sigma_scale**2
         status = TrackStatus.CONFIRMED if self.confirm_hits <= 1 else TrackStatus.TENTATIVE
         return FilterTrack(
             x, p, t_s, status, 1, 0, t_s, 0,
             streak=1, started_t_s=t_s, last_fix_pos_m=fix.pos_cam_m.copy(), n_updates=1,
-            yaw_rel_los_rad=yaw, heading_factor=factor, crab_rad=crab, crab_var_rad2=crab_var,
+            yaw_rel_los_rad=yaw, heading_factor=factor, **extra,
         )  # fmt: skip
 
     def _adopt(self, track: TrackState) -> FilterTrack:
@@ -243,60 +250,81 @@ class ApproachFilter:
         q = process_noise(dt, track.x[:3], self.q_along_m2ps3, self.q_cross_m2ps3)
         return f @ track.x, f @ track.p @ f.T + q
 
-    def _crab(
-        self, ft: FilterTrack, fix: CameraFix, vel: FloatArray, vel_cov: FloatArray, dt_s: float
-    ) -> tuple[float, float | None]:
-        """The crab estimate after this fix's image yaw (scalar Kalman filter)."""
-        crab, var = ft.crab_rad, ft.crab_var_rad2
+    def _crab(  # noqa: PLR0917 - one call site
+        self,
+        ft: FilterTrack,
+        fix: CameraFix,
+        vel: FloatArray,
+        vel_cov: FloatArray,
+        dt_s: float,
+        from_track: bool,
+    ) -> tuple[float, float | None, float | None]:
+        """(image-based yaw estimate, its variance, velocity-implied yaw) after this fix.
+
+        The estimate is carried forward by the change of the velocity-implied yaw (the line
+        of sight turns as the aircraft passes) plus a random walk, then updated with the
+        image yaw (scalar Kalman filter, gated once settled)."""
+        geo_c = heading_correction(fix.pos_cam_m, vel, vel_cov, up_cam=np.asarray(self.up_cam))
+        geo = None if geo_c is None else geo_c.yaw_rel_los_rad
+        est, var = ft.crab_rad, ft.crab_var_rad2
         if var is not None:
             var += self.crab_q_rad2ps * dt_s
+            if geo is not None and ft.geo_yaw_rad is not None and ft.geo_from_track == from_track:
+                est += geo - ft.geo_yaw_rad
         yi, si = fix.yaw_img_rad, fix.sigma_yaw_img_rad
         if yi is None or si is None or not (math.isfinite(yi) and math.isfinite(si) and si > 0):
-            return crab, var
-        geo = heading_correction(fix.pos_cam_m, vel, vel_cov, up_cam=np.asarray(self.up_cam))
-        if geo is None:
-            return crab, var
-        z = yi - geo.yaw_rel_los_rad
+            return est, var, geo
         if var is None:
-            return z, si * si
-        if var < (0.5 * self.crab_gate_rad) ** 2 and abs(z - crab) > self.crab_gate_rad:
-            return crab, var
+            return yi, si * si, geo
+        if var < (0.5 * self.crab_gate_rad) ** 2 and abs(yi - est) > self.crab_gate_rad:
+            return est, var, geo
         k = var / (var + si * si)
-        return crab + k * (z - crab), (1.0 - k) * var
+        return est + k * (yi - est), (1.0 - k) * var, geo
 
     def _compensated(
         self, ft: FilterTrack, x: FloatArray, p: FloatArray, fix: CameraFix, dt_s: float
-    ) -> tuple[CameraFix, float | None, float, float, float | None]:
-        """The fix corrected for the wing's angle to the line of sight, and the crab state.
+    ) -> tuple[CameraFix, float | None, float, dict[str, Any]]:
+        """The fix corrected for the wing's angle to the line of sight, its yaw and factor,
+        and the new image-yaw fields of the track.
 
         Before the track is confirmed its velocity means little: the aircraft is then taken
         to fly along the line of sight (only the crab counts), so the correction does not
         jump at confirmation."""
+        keep = {"crab_rad": ft.crab_rad, "crab_var_rad2": ft.crab_var_rad2,
+                "geo_yaw_rad": ft.geo_yaw_rad, "geo_from_track": ft.geo_from_track}  # fmt: skip
         if not self.heading:
-            return fix, None, 1.0, ft.crab_rad, ft.crab_var_rad2
+            return fix, None, 1.0, keep
         up = np.asarray(self.up_cam)
         vel, vel_cov = x[3:], p[3:, 3:]
-        if ft.status not in (TrackStatus.CONFIRMED, TrackStatus.COASTING):
+        speed = float(np.linalg.norm(vel))
+        from_track = (
+            ft.status in (TrackStatus.CONFIRMED, TrackStatus.COASTING)
+            and speed >= MIN_HEADING_SPEED_MPS
+            and float(np.trace(vel_cov)) < 3.0 * MAX_HEADING_VEL_SIGMA_MPS**2
+        )
+        if not from_track:
             u = fix.pos_cam_m / float(np.linalg.norm(fix.pos_cam_m))
             vel, vel_cov = -APPROACH_SPEED_MPS * u, np.eye(3) * APPROACH_SPEED_MPS**2 * 0.01
-        crab, crab_var = self._crab(ft, fix, vel, vel_cov, dt_s)
+        crab, crab_var, geo = self._crab(ft, fix, vel, vel_cov, dt_s, from_track)
+        new = {"crab_rad": crab, "crab_var_rad2": crab_var, "geo_yaw_rad": geo,
+               "geo_from_track": from_track}  # fmt: skip
         offset, sig = 0.0, self.crab_sigma_rad
-        if crab_var is not None:
-            offset, sig = crab, math.sqrt(crab_var)
+        if crab_var is not None and geo is not None:
+            offset, sig = crab - geo, math.sqrt(crab_var)
         corr = heading_correction(
             fix.pos_cam_m, vel, vel_cov, up_cam=up, crab_rad=self.crab_rad,
             crab_sigma_rad=sig, yaw_offset_rad=offset,
         )  # fmt: skip
         if corr is None:
-            return fix, None, 1.0, crab, crab_var
-        return compensate_fix(fix, corr), corr.yaw_rel_los_rad, corr.factor, crab, crab_var
+            return fix, None, 1.0, new
+        return compensate_fix(fix, corr), corr.yaw_rel_los_rad, corr.factor, new
 
     def _try_update(
         self, ft: FilterTrack, x: FloatArray, p: FloatArray, raw: CameraFix, t_s: float
     ) -> FilterTrack | None:
         """The updated track, or None when the fix falls outside the gate."""
         dt = max(0.0, t_s - ft.t_s)
-        fix, yaw, factor, crab, crab_var = self._compensated(ft, x, p, raw, dt)
+        fix, yaw, factor, extra = self._compensated(ft, x, p, raw, dt)
         jac_fix = measurement_jacobian(fix.pos_cam_m)
         r = jac_fix @ fix.cov_cam_m2 @ jac_fix.T * self.meas_sigma_scale**2
         z = measurement(fix.pos_cam_m)
@@ -326,7 +354,7 @@ class ApproachFilter:
             x_new, 0.5 * (p_new + p_new.T), t_s, status, hits, 0, t_s, 0,
             streak=streak, started_t_s=ft.started_t_s, last_fix_pos_m=raw.pos_cam_m.copy(),
             nis_avg=nis_avg, lost_since_s=None, yaw_rel_los_rad=yaw, heading_factor=factor,
-            n_updates=ft.n_updates + 1, crab_rad=crab, crab_var_rad2=crab_var,
+            n_updates=ft.n_updates + 1, **extra,
         )  # fmt: skip
 
     def _status_after_hit(self, ft: FilterTrack, streak: int) -> TrackStatus:
@@ -360,7 +388,8 @@ class ApproachFilter:
             streak=0, started_t_s=ft.started_t_s, last_fix_pos_m=ft.last_fix_pos_m,
             nis_avg=ft.nis_avg, lost_since_s=lost_since, yaw_rel_los_rad=ft.yaw_rel_los_rad,
             heading_factor=ft.heading_factor, n_updates=ft.n_updates, crab_rad=ft.crab_rad,
-            crab_var_rad2=ft.crab_var_rad2,
+            crab_var_rad2=ft.crab_var_rad2, geo_yaw_rad=ft.geo_yaw_rad,
+            geo_from_track=ft.geo_from_track,
         )  # fmt: skip
 
 
