@@ -283,7 +283,7 @@ def _line(label: str, value: float | None, bar: str, ok: bool | None, paper: str
     return f"{label:<44} {v:>10}  bar {bar:<10} {verdict:<8} paper B {paper}"
 
 
-def report(runs: dict[str, Run]) -> str:
+def report(runs: dict[str, Run], vision: str = "chain") -> str:
     a, d = runs.get("approach"), runs.get("departure")
     lines = ["issue 4 bars (ApproachFilter + integrity), truth = simulator truth.csv", ""]
 
@@ -312,7 +312,9 @@ def report(runs: dict[str, Run]) -> str:
         lines.append(_line(f"crab {deg} deg: <300 m range RMSE (m)", v,
                            "<= 0.5" if deg == 20 else "-", bar_ok, paper))  # fmt: skip
     dist = runs.get("distractors")
-    if dist is not None:
+    if dist is not None and vision == "oracle":
+        lines.append("distractors: n/a with --vision oracle (no vision, so no distractor)")
+    elif dist is not None:
         lines.append(_line("distractors: valid points off > 20 % (count)", float(dist.wild_valid),
                            "0", dist.wild_valid == 0, "-"))  # fmt: skip
         nv = dist.valid_not_visible
@@ -401,7 +403,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.image_yaw:
         crab_txt += ", image yaw from the fin (ideal background)"
     print(f"vision: {args.vision}{tip}{crab_txt}")
-    print(report(runs))
+    print(report(runs, args.vision))
     return 0
 
 

@@ -34,14 +34,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from service.tracking.heading import UP_CAM, compensate_fix, heading_correction
 from service.tracking.kalman import FloatArray, transition
-from service.tracking.output import CameraFix, TrackStatus
+from service.tracking.output import CameraFix, TrackOutput, TrackStatus
 from service.tracking.tracker import CHI2_3DOF_999, Prediction, TrackState
 
 
@@ -429,3 +429,38 @@ def rts_smooth(
         pk = states[k].p + c @ (ps[k + 1] - p_pred) @ c.T
         ps[k] = 0.5 * (pk + pk.T)
     return [SmoothedPoint(s.t_s, xs[i], ps[i]) for i, s in enumerate(states)]
+
+
+def smooth_outputs(
+    items: Sequence[tuple[TrackOutput, TrackState | None]], filt: ApproachFilter
+) -> list[TrackOutput]:
+    """Offline (`track --smooth`): each output with its track's RTS-smoothed position,
+    velocity and covariances. items: (output, the filter's state after that frame) in time
+    order; outputs without a FilterTrack are returned unchanged. Segments are the runs of
+    consecutive frames of one track (same started_t_s); validity stays what the causal
+    monitor decided."""
+    out = [o for o, _ in items]
+    i, n = 0, len(items)
+    while i < n:
+        st = items[i][1]
+        if not isinstance(st, FilterTrack):
+            i += 1
+            continue
+        j = i
+        seg: list[FilterTrack] = []
+        while j < n:
+            sj = items[j][1]
+            if not (isinstance(sj, FilterTrack) and sj.started_t_s == st.started_t_s):
+                break
+            seg.append(sj)
+            j += 1
+        for k, sp in enumerate(rts_smooth(seg, filt.q_along_m2ps3, filt.q_cross_m2ps3)):
+            o = out[i + k]
+            if o.pos_cam_m is None:
+                continue
+            out[i + k] = replace(
+                o, pos_cam_m=sp.x[:3].copy(), vel_cam_mps=sp.x[3:].copy(),
+                cov_cam_m2=sp.p[:3, :3].copy(), cov_vel_cam_m2ps2=sp.p[3:, 3:].copy(),
+            )  # fmt: skip
+        i = j
+    return out

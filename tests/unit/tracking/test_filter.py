@@ -14,8 +14,9 @@ from service.tracking.filter import (
     measurement_jacobian,
     process_noise,
     rts_smooth,
+    smooth_outputs,
 )
-from service.tracking.output import CameraFix, TrackStatus
+from service.tracking.output import CameraFix, TrackOutput, TrackStatus
 from service.tracking.tracker import TrackState
 
 from ._approach import fixes, true_pos
@@ -199,3 +200,32 @@ def test_rts_smoother_improves_on_the_filter() -> None:
     e_s = [float(np.linalg.norm(s.x[:3] - p)) for s, p in zip(sm[30:], truth[30:], strict=True)]
     assert float(np.mean(e_s)) < 0.9 * float(np.mean(e_f))
     assert rts_smooth([], 0.1, 1.0) == []
+
+
+def test_smooth_outputs_replaces_positions_per_track_segment() -> None:
+    filt = ApproachFilter(heading=False)
+    seq = fixes(300, r0_m=1500.0, seed=8)
+    items: list[tuple[TrackOutput, TrackState | None]] = []
+    track: TrackState | None = None
+    for i, (t, _, f) in enumerate(seq):
+        fix = None if 100 <= i < 180 else f  # lost, dropped and restarted: two segments
+        track = filt.advance(track, fix, t)
+        if track is None:
+            items.append((TrackOutput(i, t, False, TrackStatus.SEARCHING), None))
+            continue
+        ok = track.status == TrackStatus.CONFIRMED
+        pos, cov = track.x[:3].copy(), track.p[:3, :3].copy()
+        out = TrackOutput(i, t, ok, track.status, pos_cam_m=pos, cov_cam_m2=cov)
+        items.append((out, track))
+    starts = {s.started_t_s for _, s in items if isinstance(s, FilterTrack)}
+    assert len(starts) == 2
+    sm = smooth_outputs(items, filt)
+    assert len(sm) == len(items)
+    assert [o.valid for o in sm] == [o.valid for o, _ in items]
+    truth = [p for _, p, _ in seq]
+    e_f = [float(np.linalg.norm(o.pos_cam_m - truth[i])) for i, (o, _) in enumerate(items)
+           if 30 <= i < 100 and o.pos_cam_m is not None]  # fmt: skip
+    e_s = [float(np.linalg.norm(sm[i].pos_cam_m - truth[i])) for i in range(30, 100)]
+    assert float(np.mean(e_s)) < float(np.mean(e_f))
+    none_rows = [i for i, (_, s) in enumerate(items) if s is None]
+    assert all(sm[i] is items[i][0] for i in none_rows)
