@@ -396,7 +396,8 @@ def _maybe_update_background(
     alpha = min(1.0, 1.0 - (1.0 - min(cfg.bg_alpha_per_s * dt, 1.0)) ** n)
     gray = to_gray(frame.image)
     new = update_background(bg, gray, alpha, () if keep is None else (keep,), cfg.keep_fill)
-    fresh = robust_noise_sigma(difference(gray, new.mean))
+    # Noise from a 4x sub-sample (the estimator sub-samples anyway): a fraction of the cost.
+    fresh = robust_noise_sigma(difference(gray[::4, ::4], new.mean[::4, ::4]), step=1)
     return BackgroundModel(new.mean, 0.7 * sigma + 0.3 * fresh, 0, new.edge)
 
 
