@@ -156,7 +156,8 @@ class ApproachFilter:
     heading: apply the heading correction; crab_rad / crab_sigma_rad: assumed crab and its
     allowance; nis_alpha: weight of the newest NIS in its running average; crab_q_rad2ps:
     random-walk rate of the image-estimated crab (rad^2/s); crab_gate_rad: image yaws
-    farther than this from the crab estimate (once settled) are ignored.
+    farther than this from the crab estimate (once settled) are ignored;
+    crab_deadband_rad: an image-estimated crab smaller than this is not applied.
     """
 
     q_along_m2ps3: float = 0.05
@@ -176,6 +177,7 @@ class ApproachFilter:
     nis_alpha: float = 0.05
     crab_q_rad2ps: float = 3e-4
     crab_gate_rad: float = 0.1
+    crab_deadband_rad: float = 0.1
     up_cam: tuple[float, float, float] = (float(UP_CAM[0]), float(UP_CAM[1]), float(UP_CAM[2]))
 
     # -- TrackStage -------------------------------------------------------------------------
@@ -309,7 +311,9 @@ class ApproachFilter:
         new = {"crab_rad": crab, "crab_var_rad2": crab_var, "geo_yaw_rad": geo,
                "geo_from_track": from_track}  # fmt: skip
         offset, sig = 0.0, self.crab_sigma_rad
-        if crab_var is not None and geo is not None:
+        if crab_var is not None and geo is not None and abs(crab - geo) > self.crab_deadband_rad:
+            # The image cue carries a bias of a few degrees near zero yaw (measured on the
+            # simulator), so only a clear crab is applied; below it cos(psi) changes little.
             offset, sig = crab - geo, math.sqrt(crab_var)
         corr = heading_correction(
             fix.pos_cam_m, vel, vel_cov, up_cam=up, crab_rad=self.crab_rad,

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from service.tracking.kalman import FloatArray
@@ -164,7 +165,8 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
 
     (measured along the wing line in the image, so bank largely cancels). The fin is the
     narrow peak of the silhouette's height profile above the wing line (pixels of
-    |diff| > k sigma within 0.45 span of the midpoint): the column of greatest prominence
+    |diff| > k sigma, in the connected components that lie on the wing line, within 0.3
+    span of the midpoint): the column of greatest prominence
     over the profile 6 % of the span to either side (a prop disc or canopy is a broad dome).
     diff: (h, w) difference image (frame - background), origin_xy its top-left pixel;
     tips_uv: (2, 2) pixel tips. None when the silhouette does not show a fin.
@@ -184,12 +186,22 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
     if up[1] > 0:
         up = -up
     mid = 0.5 * (tips[0] + tips[1]) - np.asarray(origin_xy, dtype=np.float64)
-    vs, us = np.nonzero(np.abs(d) > k_sigma * noise_sigma)
-    if len(us) < 3:
+    mask = (np.abs(d) > k_sigma * noise_sigma).astype(np.uint8)
+    n_lab, labels = cv2.connectedComponents(mask, connectivity=8)
+    vs, us = np.nonzero(mask)
+    if len(us) < 3 or n_lab < 2:
         return None
     rel = np.column_stack([us, vs]).astype(np.float64) - mid
     s = rel @ e
     h = rel @ up
+    # Only the aircraft: the components that lie on the wing line (noise and clouds do not).
+    on_wing = (np.abs(h) < max(2.0, 0.02 * span)) & (np.abs(s) < 0.45 * span)
+    lab = labels[vs, us]
+    wing_labels = np.unique(lab[on_wing])
+    if len(wing_labels) == 0:
+        return None
+    ours = np.isin(lab, wing_labels)
+    s, h = s[ours], h[ours]
     keep = (np.abs(s) < 0.3 * span) & (h > -0.1 * span) & (h < 0.35 * span)
     if int(keep.sum()) < 3:
         return None
