@@ -27,8 +27,17 @@ from calibration.camera_file import CameraIntrinsics
 from service.frame import Frame
 from service.geometry.pinhole import project_points
 from service.geometry.wingspan_range import fix_from_measurement
+from service.tracking.filter import ApproachFilter
+from service.tracking.heading import ImageYaw, yaw_from_fin
+from service.tracking.integrity import (
+    FrameGuard,
+    IntegrityConfig,
+    check_frame,
+    frozen_output,
+)
+from service.tracking.integrity import apply as apply_integrity
 from service.tracking.output import CameraFix, TrackOutput, TrackStatus, WingspanMeasurement
-from service.tracking.tracker import CvTracker, TrackStage, TrackState, protection_level_m
+from service.tracking.tracker import TrackStage, TrackState
 from service.vision.background import (
     BackgroundModel,
     BoxXYXY,
@@ -79,7 +88,11 @@ class ChainConfig:
     confirmed_full_every-th; 0 = never); consistency_fixes / max_range_scatter: a confirmed
     track is valid only while the robust scatter and median of its last fixes' relative range
     residuals stay below max_range_scatter;
-    tracker: the track stage.
+    tracker: the track stage (ApproachFilter: EKF, heading compensation, track management);
+    integrity: the monitor's alert limit and rules (valid only within them);
+    bearing_floor_px: direction error that does not average out (mast shake), added across
+    the line of sight to the reported covariance; fin_arm_m: distance from the wing tips back
+    to the top of the fin, which enables the image yaw (crab) measurement (None = off).
     """
 
     wingspan_m: float
@@ -112,7 +125,10 @@ class ChainConfig:
     confirmed_full_every: int = 15
     consistency_fixes: int = 15
     max_range_scatter: float = 0.05
-    tracker: TrackStage = field(default_factory=CvTracker)
+    tracker: TrackStage = field(default_factory=ApproachFilter)
+    integrity: IntegrityConfig = field(default_factory=IntegrityConfig)
+    bearing_floor_px: float = 0.15
+    fin_arm_m: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.wingspan_m) and self.wingspan_m > 0):
@@ -127,7 +143,9 @@ class ChainState:
     previous frame (None before the first); keep_box: the target's box frozen in the
     background; frames: frames stepped so far; unconfirmed_since_s: since when there has
     been no confirmed track (None while there is one); range_residuals: the last fixes'
-    relative range residuals against the track (the consistency test of `valid`).
+    relative range residuals against the track (the consistency test of `valid`); guard:
+    the frozen-frame detector; last_out: the previous output (repeated, invalid, for a
+    frozen frame).
     """
 
     cam: CameraIntrinsics
@@ -139,6 +157,8 @@ class ChainState:
     frames: int = 0
     unconfirmed_since_s: float | None = None
     range_residuals: tuple[float, ...] = ()
+    guard: FrameGuard = field(default_factory=FrameGuard)
+    last_out: TrackOutput | None = None
 
 
 def initial_state(cam: CameraIntrinsics, cfg: ChainConfig) -> ChainState:
@@ -239,8 +259,9 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     gate: BoxXYXY | None,
     expect: Expectation | None,
     prefer: Expectation | None = None,
-) -> tuple[Candidate | None, WingspanMeasurement | None, float]:
-    """Detect and measure in the window; returns (target, measurement, measured noise)."""
+) -> tuple[Candidate | None, WingspanMeasurement | None, float, ImageYaw | None]:
+    """Detect and measure in the window; returns (target, measurement, measured noise, the
+    yaw the fin shows when cfg.fin_arm_m is set)."""
     cfg = state.cfg
     w, h = frame.size_wh
     x0, y0, x1, y1 = gate if gate is not None else (0, 0, w, h)
@@ -265,25 +286,34 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     cands = find_candidates(fg, cfg.min_pixels, high, cfg.link_px)
     target = select_target(cands, _span_bounds(state, w), expect, high, prefer)
     if target is None:
-        return None, None, noise
+        return None, None, noise, None
     meas = measure_wingtips(diff, (x0, y0), target, sigma, cfg.tip_iterations)
     if meas is None or meas.quality < cfg.min_quality:
-        return target, None, noise
+        return target, None, noise, None
     if target.aspect < cfg.min_aspect or not (
         1.0 / MAX_SPAN_REFINE_RATIO < meas.span_px / target.span_px < MAX_SPAN_REFINE_RATIO
     ):
         # A compact blob is a fuselage whose thin wings are lost in noise or compression:
         # its span would put the aircraft twice as far. Not a wingspan measurement.
-        return target, None, noise
+        return target, None, noise, None
     # The white-noise model misses what compression and mast shake add frame to frame.
     sigma_span = math.hypot(meas.sigma_span_px, cfg.span_noise_floor_px)
-    return target, replace(meas, sigma_span_px=sigma_span), noise
+    yaw = None
+    if cfg.fin_arm_m is not None:
+        yaw = yaw_from_fin(diff, (x0, y0), meas.tips_uv, sigma, cfg.wingspan_m, cfg.fin_arm_m)
+    return target, replace(meas, sigma_span_px=sigma_span), noise, yaw
 
 
 def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     """Advance the chain by one frame. Returns the new state and this frame's output."""
     cfg = state.cfg
     t_s = float(frame.t_capture_s)
+    guard, frozen = check_frame(state.guard, frame.image)
+    if frozen:
+        # The camera repeats its last image: nothing new was seen. Invalid at once, and the
+        # chain (background, track) is left as it was.
+        out = frozen_output(state.last_out, frame.seq, t_s)
+        return replace(state, guard=guard, last_out=out), out
     size_wh = frame.size_wh
     bg = state.bg
     unconfirmed_since = state.unconfirmed_since_s
@@ -313,10 +343,12 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
             # aircraft for long (every frame would cost a full search each time).
             prefer = eg[0]
 
-    target, meas, noise = _measure(state, bg, frame, gate, expect, prefer)
+    target, meas, noise, yaw = _measure(state, bg, frame, gate, expect, prefer)
     fix: CameraFix | None = None
     if meas is not None:
         fix = fix_from_measurement(state.cam, meas, cfg.wingspan_m, t_s)
+    if fix is not None and yaw is not None:
+        fix = replace(fix, yaw_img_rad=yaw.yaw_rel_los_rad, sigma_yaw_img_rad=yaw.sigma_rad)
     switch = (
         prefer is not None
         and target is not None
@@ -337,11 +369,15 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     out = _output(
         frame, t_s=t_s, track=new_track, meas=meas, fix=fix, gate=gate, consistent=consistent
     )
+    icfg = replace(cfg.integrity, bearing_floor_rad=cfg.bearing_floor_px / state.cam.fx)
+    out = apply_integrity(out, new_track, icfg)
+    out = replace(out, valid=out.valid and consistent)
     if new_track is not None and new_track.status == TrackStatus.CONFIRMED:
         unconfirmed_since = None
     new_state = ChainState(
-        state.cam, cfg, bg, new_track, t_s, keep, state.frames + 1, unconfirmed_since, scatter
-    )
+        state.cam, cfg, bg, new_track, t_s, keep, state.frames + 1, unconfirmed_since, scatter,
+        guard, out,
+    )  # fmt: skip
     return new_state, out
 
 
@@ -424,7 +460,7 @@ def _output(
         pos_cam_m=track.x[:3].copy(),
         vel_cam_mps=track.x[3:].copy(),
         cov_cam_m2=cov,
-        protection_level_m=protection_level_m(cov),
+        protection_level_m=None,  # set by the integrity monitor (service.tracking.integrity)
         measurement=meas,
         fix=fix,
         gate_xyxy=gate,

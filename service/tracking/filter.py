@@ -164,7 +164,7 @@ class ApproachFilter:
     q_cross_m2ps3: float = 2.0
     init_vel_sigma_mps: float = 60.0
     confirm_hits: int = 5
-    reconfirm_hits: int = 2
+    reconfirm_hits: int = 1
     max_coast_s: float = 1.0
     lost_keep_s: float = 4.0
     tentative_misses: int = 3

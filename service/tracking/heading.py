@@ -25,9 +25,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 
 from service.tracking.kalman import FloatArray
 from service.tracking.output import CameraFix
@@ -147,7 +149,7 @@ class ImageYaw:
 
 
 def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
-    diff: FloatArray,
+    diff: npt.NDArray[np.floating[Any]],
     origin_xy: tuple[int, int],
     tips_uv: FloatArray,
     noise_sigma: float,
