@@ -115,14 +115,16 @@ def _chain(run: Path, filt: ApproachFilter, icfg: integrity.IntegrityConfig) -> 
     wingspan = json.loads((run / "scenario.json").read_text(encoding="utf-8"))["scenario"][
         "wingspan_m"
     ]
-    state = initial_state(cam, ChainConfig(wingspan_m=float(wingspan), tracker=filt))
+    cfg = ChainConfig(wingspan_m=float(wingspan), tracker=filt, integrity=icfg,
+                      bearing_floor_px=icfg.bearing_floor_rad * cam.fx)  # fmt: skip
+    state = initial_state(cam, cfg)
     outs: list[tuple[TrackOutput, TrackState | None]] = []
     fixes: list[CameraFix | None] = []
     ts: list[float] = []
     with VideoFileSource(str(run / "video.mp4")) as src:
         while (frame := src.read()) is not None:
-            state, out = step(state, frame)
-            outs.append((integrity.apply(out, state.track, icfg), state.track))
+            state, out = step(state, frame)  # the chain applies the integrity monitor
+            outs.append((out, state.track))
             fixes.append(out.fix)
             ts.append(out.t_s)
     a = _fix_arrays(fixes, ts)

@@ -1,4 +1,4 @@
-"""`runway-tracker track VIDEO --camera CAMERA_FILE --wingspan METRES --out TRACK.csv`.
+"""`runway-tracker track VIDEO --camera CAMERA_FILE --wingspan METRES --out TRACK.csv [--smooth]`.
 
 Runs the core chain (service.pipeline) over a video file (or an image folder) and writes one
 CSV row per decoded frame. Columns:
@@ -7,6 +7,9 @@ CSV row per decoded frame. Columns:
     vx_mps, vy_mps, vz_mps, sigma_x_m, sigma_y_m, sigma_z_m, protection_level_m   the track
     status, span_px, sigma_span_px, quality, meas_range_m, sigma_range_m,   this frame's
     meas_x_m, meas_y_m, meas_z_m, tip_l_u, tip_l_v, tip_r_u, tip_r_v        raw measurement
+
+--smooth (offline only) writes each track's RTS-smoothed positions instead of the causal
+filter's; the valid column stays the causal integrity monitor's decision.
 
 Exit 0 when done; bad input (missing or unreadable video, malformed camera file, wingspan not
 a positive number, camera image size different from the video's, unwritable output) raises
@@ -31,7 +34,9 @@ from calibration.camera_file import CameraIntrinsics, load_camera
 from service.adapters.sources import ImageFolderSource, VideoFileSource
 from service.errors import InputError
 from service.pipeline import ChainConfig, initial_state, step
+from service.tracking.filter import ApproachFilter, smooth_outputs
 from service.tracking.output import TrackOutput
+from service.tracking.tracker import TrackState
 
 COLUMNS = (
     "frame",
@@ -89,6 +94,12 @@ def register(subparsers: Any) -> None:
         type=float,
         default=None,
         help="frame rate for an image folder without a timestamps.csv",
+    )
+    p.add_argument(
+        "--smooth",
+        action="store_true",
+        help="offline only: replace each track's positions by a fixed-interval (RTS) smoother "
+        "over the whole run (validity stays the causal monitor's)",
     )
     p.add_argument("--no-progress", action="store_true", help="never show the progress bar")
     p.set_defaults(func=run)
@@ -161,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
                 f"camera file {args.camera} is for {w}x{h} images but the video is {vw}x{vh}"
             )
         with _open_out(out_path) as fh:
-            stats = _track(src, cam, wingspan_m, fh, show=not args.no_progress)
+            stats = _track(src, cam, wingspan_m, fh, show=not args.no_progress, smooth=args.smooth)
     _summary(stats, src, out_path)
     return 0
 
@@ -173,10 +184,13 @@ def _track(
     fh: TextIO,
     *,
     show: bool,
+    smooth: bool = False,
 ) -> dict[str, float]:
     writer = csv.writer(fh)
     writer.writerow(COLUMNS)
-    state = initial_state(cam, ChainConfig(wingspan_m=wingspan_m))
+    cfg = ChainConfig(wingspan_m=wingspan_m)
+    state = initial_state(cam, cfg)
+    held: list[tuple[TrackOutput, TrackState | None]] = []
     total = src.expected_frames or None
     bar = tqdm(
         total=total,
@@ -191,7 +205,10 @@ def _track(
     try:
         while (frame := src.read()) is not None:
             state, out = step(state, frame)
-            writer.writerow(row_for(out))
+            if smooth:
+                held.append((out, state.track))
+            else:
+                writer.writerow(row_for(out))
             n += 1
             n_meas += out.measurement is not None
             if out.valid:
@@ -201,6 +218,12 @@ def _track(
             bar.update(1)
     finally:
         bar.close()
+    if smooth and isinstance(cfg.tracker, ApproachFilter):
+        for out in smooth_outputs(held, cfg.tracker):
+            writer.writerow(row_for(out))
+    elif smooth:
+        for out, _ in held:
+            writer.writerow(row_for(out))
     wall = time.perf_counter() - t0
     return {
         "frames": n,
