@@ -10,6 +10,7 @@ The output is valid only while ALL of these hold:
   target turns the output invalid on the first frame without a gated fix);
 - the last gated fix is no older than `max_fix_age_s`;
 - PL <= alert limit AL = alert_limit_m + alert_limit_range_frac * range;
+- the track is not confidently slower than min_speed_mps or faster than max_speed_mps;
 - the filter is consistent: its running normalised innovation squared stays below
   `max_nis_avg` (3 is nominal for 3 measured components);
 - every number is finite and the monitor itself ran: any exception inside it, or a
@@ -48,7 +49,9 @@ class IntegrityConfig:
     limit of the running NIS; max_frame_gap_s: frames older than this are stale;
     bearing_floor_rad: 1-sigma direction error that does not average out over frames (mast
     shake, residual distortion; e.g. 0.15 px / focal length), added across the line of sight
-    to the reported covariance."""
+    to the reported covariance; min_speed_mps / max_speed_mps: an aircraft on approach or
+    climb-out moves at flying speed: a confirmed track of a still object (a tree top, a
+    cloud feature) or of something impossibly fast is not the aircraft."""
 
     alert_limit_m: float = 10.0
     alert_limit_range_frac: float = 0.1
@@ -57,6 +60,8 @@ class IntegrityConfig:
     max_nis_avg: float = 12.0
     max_frame_gap_s: float = 0.08
     bearing_floor_rad: float = 0.0
+    min_speed_mps: float = 8.0
+    max_speed_mps: float = 120.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,11 +137,21 @@ def _assess(track: TrackState | None, t_s: float, cfg: IntegrityConfig) -> Integ
         reason = "fix-too-old"
     elif not (math.isfinite(pl) and pl <= al):
         reason = "protection-level-exceeds-alert-limit"
+    elif not _plausible_speed(track, cfg):
+        reason = "implausible-speed"
     elif nis_avg is not None and not float(nis_avg) <= cfg.max_nis_avg:
         reason = "filter-inconsistent"
     elif not all(math.isfinite(v) for v in (sh, sv, sr)):
         reason = "non-finite"
     return IntegrityReport(sh, sv, sr, pl, al, reason == "ok", reason)
+
+
+def _plausible_speed(track: TrackState, cfg: IntegrityConfig) -> bool:
+    """False only when the speed is confidently outside [min, max] (3 sigma of the velocity
+    covariance's largest axis), so a young track with an unknown velocity is not rejected."""
+    speed = float(np.linalg.norm(track.x[3:]))
+    sig = math.sqrt(max(float(np.linalg.eigvalsh(track.p[3:, 3:]).max()), 0.0))
+    return speed + 3.0 * sig >= cfg.min_speed_mps and speed - 3.0 * sig <= cfg.max_speed_mps
 
 
 def apply(out: TrackOutput, track: TrackState | None, cfg: IntegrityConfig) -> TrackOutput:

@@ -19,6 +19,7 @@ CFG = IntegrityConfig(alert_limit_m=10.0, alert_limit_range_frac=0.0)
 def _track(sigma_m: float = 1.0, status: TrackStatus = TrackStatus.CONFIRMED) -> FilterTrack:
     x = np.array([5.0, -20.0, 500.0, 0.0, 0.0, -30.0])
     p = np.eye(6) * sigma_m**2
+    p[3:, 3:] = np.eye(3) * 0.5**2
     return FilterTrack(x, p, 1.0, status, 10, 0, 1.0, 0, streak=10)
 
 
@@ -53,8 +54,29 @@ def test_accuracies_split_horizontal_vertical_and_range() -> None:
         (replace(_track(1.0), nis_avg=40.0), 1.0, "filter-inconsistent"),
         (replace(_track(1.0), x=np.full(6, np.nan)), 1.0, "non-finite"),
         (None, 1.0, "no-track"),
+        (
+            replace(_track(1.0), x=np.array([5.0, -20.0, 500.0, 0.0, 0.0, -1.0])),
+            1.0,
+            "implausible-speed",
+        ),
+        (
+            replace(_track(1.0), x=np.array([5.0, -20.0, 500.0, 0.0, 0.0, -300.0])),
+            1.0,
+            "implausible-speed",
+        ),
     ],
-    ids=["pl", "coasting", "tentative", "lost", "old-fix", "nis", "nan", "none"],
+    ids=[
+        "pl",
+        "coasting",
+        "tentative",
+        "lost",
+        "old-fix",
+        "nis",
+        "nan",
+        "none",
+        "still",
+        "too-fast",
+    ],
 )
 def test_every_rule_invalidates(track: TrackState | None, t_s: float, reason: str) -> None:
     rep = assess(track, t_s, CFG)
