@@ -85,9 +85,12 @@ class ChainConfig:
     reinit_after_s: without a confirmed track for this long, the background is re-initialised;
     tracker_gate_hits: fixes a track needs before the search is confined to its gate (until
     then every tentative_full_every-th frame searches the whole frame, and afterwards every
-    confirmed_full_every-th; 0 = never); consistency_fixes / max_range_scatter: a confirmed
-    track is valid only while the robust scatter and median of its last fixes' relative range
-    residuals stay below max_range_scatter;
+    confirmed_full_every-th; 0 = never); consistency_fixes / consistency_window_s /
+    max_range_scatter: a confirmed track is valid only while the robust scatter and median
+    of the relative range residuals of its last consistency_fixes fixes, and of no fix older
+    than consistency_window_s, stay below max_range_scatter (at least
+    min(consistency_fixes // 2, consistency_min_fixes) of them, so a slow frame rate does
+    not make the test unreachable);
     tracker: the track stage (ApproachFilter: EKF, heading compensation, track management);
     integrity: the monitor's alert limit and rules (valid only within them);
     bearing_floor_px: direction error that does not average out (mast shake), added across
@@ -124,6 +127,8 @@ class ChainConfig:
     tentative_full_every: int = 4
     confirmed_full_every: int = 15
     consistency_fixes: int = 15
+    consistency_window_s: float = 2.5
+    consistency_min_fixes: int = 7
     max_range_scatter: float = 0.05
     tracker: TrackStage = field(default_factory=ApproachFilter)
     integrity: IntegrityConfig = field(default_factory=IntegrityConfig)
@@ -143,7 +148,8 @@ class ChainState:
     previous frame (None before the first); keep_box: the target's box frozen in the
     background; frames: frames stepped so far; unconfirmed_since_s: since when there has
     been no confirmed track (None while there is one); range_residuals: the last fixes'
-    relative range residuals against the track (the consistency test of `valid`); guard:
+    relative range residuals against the track, (t_s, residual) (the consistency test of
+    `valid`); guard:
     the frozen-frame detector; last_out: the previous output (repeated, invalid, for a
     frozen frame).
     """
@@ -156,7 +162,7 @@ class ChainState:
     keep_box: BoxXYXY | None = None
     frames: int = 0
     unconfirmed_since_s: float | None = None
-    range_residuals: tuple[float, ...] = ()
+    range_residuals: tuple[tuple[float, float], ...] = ()
     guard: FrameGuard = field(default_factory=FrameGuard)
     last_out: TrackOutput | None = None
 
@@ -383,29 +389,34 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
 
 def _recent_scatter(
     state: ChainState, track: TrackState | None, fix: CameraFix | None, *, restarted: bool
-) -> tuple[float, ...]:
-    """The last fixes' relative range residuals r_meas / r_track - 1 (newest last)."""
+) -> tuple[tuple[float, float], ...]:
+    """The recent fixes' (t_s, relative range residual r_meas / r_track - 1), newest last:
+    at most consistency_fixes of them, none older than consistency_window_s."""
     if track is None:
         return ()
+    cfg = state.cfg
     hist = () if restarted and track.hits <= 1 else state.range_residuals
-    if fix is None:
-        return hist
-    r_track = float(np.linalg.norm(track.x[:3]))
-    res = fix.range_m / max(r_track, 1e-6) - 1.0
-    return (*hist, res)[-state.cfg.consistency_fixes :]
+    if fix is not None:
+        r_track = float(np.linalg.norm(track.x[:3]))
+        hist = (*hist, (track.t_s, fix.range_m / max(r_track, 1e-6) - 1.0))
+    t_now = track.t_s
+    return tuple(h for h in hist if t_now - h[0] <= cfg.consistency_window_s)[
+        -cfg.consistency_fixes :
+    ]
 
 
-def _consistent(residuals: tuple[float, ...], cfg: ChainConfig) -> bool:
+def _consistent(residuals: tuple[tuple[float, float], ...], cfg: ChainConfig) -> bool:
     """The track stands behind its position only if its recent fixes agree with it.
 
-    Robust scatter (1.4826 MAD) and median of the relative range residuals over the last
-    consistency_fixes fixes both below max_range_scatter. At long range, where thin wings
-    come and go in noise and compression, the measured span jumps by tens of percent from
-    frame to frame: the filtered position is then not trustworthy, however smooth it looks.
+    Robust scatter (1.4826 MAD) and median of the recent relative range residuals both below
+    max_range_scatter. At long range, where thin wings come and go in noise and compression,
+    the measured span jumps by tens of percent from frame to frame: the filtered position is
+    then not trustworthy, however smooth it looks. The window is in time and in count, so a
+    slow frame rate (a loaded live station) still reaches the minimum number of fixes.
     """
-    if len(residuals) < cfg.consistency_fixes // 2:
+    if len(residuals) < min(cfg.consistency_fixes // 2, cfg.consistency_min_fixes):
         return False
-    r = np.asarray(residuals)
+    r = np.asarray([v for _, v in residuals])
     med = float(np.median(r))
     mad = 1.4826 * float(np.median(np.abs(r - med)))
     return mad < cfg.max_range_scatter and abs(med) < cfg.max_range_scatter
