@@ -94,8 +94,10 @@ class ChainConfig:
     tracker: the track stage (ApproachFilter: EKF, heading compensation, track management);
     integrity: the monitor's alert limit and rules (valid only within them);
     bearing_floor_px: direction error that does not average out (mast shake), added across
-    the line of sight to the reported covariance; fin_arm_m: distance from the wing tips back
-    to the top of the fin, which enables the image yaw (crab) measurement (None = off).
+    the line of sight to the reported covariance; edge_margin_px: a tip this close to the
+    image border is no wingspan measurement (the wing may continue outside); fin_arm_m:
+    distance from the wing tips back to the top of the fin, which enables the image yaw
+    (crab) measurement (None = off).
     """
 
     wingspan_m: float
@@ -133,6 +135,7 @@ class ChainConfig:
     tracker: TrackStage = field(default_factory=ApproachFilter)
     integrity: IntegrityConfig = field(default_factory=IntegrityConfig)
     bearing_floor_px: float = 0.15
+    edge_margin_px: float = 3.0
     fin_arm_m: float | None = None
 
     def __post_init__(self) -> None:
@@ -301,6 +304,11 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     ):
         # A compact blob is a fuselage whose thin wings are lost in noise or compression:
         # its span would put the aircraft twice as far. Not a wingspan measurement.
+        return target, None, noise, None
+    tips = meas.tips_uv
+    m = cfg.edge_margin_px
+    if np.any(tips < m) or np.any(tips[:, 0] > w - 1 - m) or np.any(tips[:, 1] > h - 1 - m):
+        # A tip at the image border: part of the wing may be outside, the span is not whole.
         return target, None, noise, None
     # The white-noise model misses what compression and mast shake add frame to frame.
     sigma_span = math.hypot(meas.sigma_span_px, cfg.span_noise_floor_px)
