@@ -52,7 +52,7 @@ from service.tracking.output import (  # noqa: E402
     TrackStatus,
     WingspanMeasurement,
 )
-from service.tracking.tracker import TrackState  # noqa: E402
+from service.tracking.tracker import CvTracker, TrackStage, TrackState  # noqa: E402
 
 # The simulator's light-sport aircraft: fin top 3.83 m behind the wing tips (8.5 m span).
 FIN_ARM_M = 3.83
@@ -110,7 +110,7 @@ def _fix_arrays(fixes: list[CameraFix | None], ts: list[float]) -> dict[str, np.
     return {"t_s": np.asarray(ts), "pos": pos, "cov": cov, "rs": rs}
 
 
-def _chain(run: Path, filt: ApproachFilter, icfg: integrity.IntegrityConfig) -> list[Any]:
+def _chain(run: Path, filt: TrackStage, icfg: integrity.IntegrityConfig) -> list[Any]:
     cam = load_camera(run / "camera.yaml")
     wingspan = json.loads((run / "scenario.json").read_text(encoding="utf-8"))["scenario"][
         "wingspan_m"
@@ -365,6 +365,10 @@ def main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     ap.add_argument("--tip-sigma-px", type=float, default=0.2, help="oracle tip noise (px)")
     ap.add_argument(
+        "--stage", choices=("approach", "cv"), default="approach",
+        help="track stage: approach = ApproachFilter (issue 4), cv = the first CvTracker",
+    )  # fmt: skip
+    ap.add_argument(
         "--image-yaw", action="store_true",
         help="oracle: also measure the yaw from the fin in the rendered frame (renders)",
     )  # fmt: skip
@@ -394,7 +398,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.replay and (run / "fixes.npz").is_file():
                 outs = _replay(run, filt, icfg)
             else:
-                outs = _chain(run, filt, icfg)
+                outs = _chain(run, CvTracker() if args.stage == "cv" else filt, icfg)
             _write_csv(run / "track_filter.csv", outs)
             truth = _truth_csv(run)
         fps = len(outs) / max(time.perf_counter() - t0, 1e-9)
@@ -404,7 +408,7 @@ def main(argv: list[str] | None = None) -> int:
     crab_txt = ", crab angle given (wind sensor)" if args.crab_known else ", crab unknown"
     if args.image_yaw:
         crab_txt += ", image yaw from the fin (ideal background)"
-    print(f"vision: {args.vision}{tip}{crab_txt}")
+    print(f"vision: {args.vision}{tip}{crab_txt}, stage {args.stage}")
     print(report(runs, args.vision))
     return 0
 
