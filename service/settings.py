@@ -119,9 +119,13 @@ class ServerSettings(_Section):
         Field(
             gt=0,
             le=10,
-            description="a track output older than this is reported invalid (camera stalled)",
+            description=(
+                "a track output older than this is reported invalid (camera stalled); "
+                "0.15 s matches the uplink's send deadline, so the API never shows as valid "
+                "what the uplink would refuse"
+            ),
         ),
-    ] = 0.5
+    ] = 0.15
     web_dir: Annotated[
         Path | None, Field(description="dashboard folder; default: web/ beside the package")
     ] = None
