@@ -14,6 +14,12 @@ the edge, whatever the (normalised) point-spread function:
 
 Noise in the difference integrates to zero mean, so the estimate is unbiased, and its
 variance follows from the number of summed pixels (sigma_s = sigma_n sqrt(N) / P).
+
+The first estimate integrates the whole sampled tail; it is then re-taken (EDGE_PASSES times)
+over a short window around the current edge, [e - TAIL_INNER_PX, e + TAIL_OUTER_PX], with P
+the median of the PLATEAU_PX just inside it: the blur skirt still fits inside the window,
+while far tail samples (noise, compression ringing) and the wing's taper far inside the tip
+no longer enter. A pass that cannot be taken keeps the previous estimate.
 """
 
 from __future__ import annotations
@@ -31,12 +37,18 @@ from service.vision.target import Candidate
 
 FloatArray = npt.NDArray[np.float64]
 
+# The first estimate's tail starts where the profile falls below this fraction of the plateau.
+SKIRT_FRACTION = 0.85
 # Samples beyond the crude tip that the edge's blur skirt may reach.
 OUTER_SAMPLES = 3
+# Area window around the edge: inside / outside the current edge estimate (pixels), and the
+# stretch just inside it that gives the plateau (the wing's contrast next to its tip).
+TAIL_INNER_PX = 2.0
+TAIL_OUTER_PX = 2.5
+PLATEAU_PX = 4.0
+EDGE_PASSES = 3
 # First sample of the integrated tail, relative to the crude (binary) end point.
 INNER_START = -2
-# The tail starts where the profile falls below this fraction of the plateau.
-SKIRT_FRACTION = 0.85
 # Sampling step along and across the wing, pixels.
 STEP_PX = 0.5
 # Floor on the span sigma: what the model cannot know (PSF asymmetry, compression).
@@ -98,32 +110,49 @@ def refine_tip(
     sigma_n_row = noise_sigma * math.sqrt(n_t * STEP_PX)  # noise of one profile value
     ps, pv = s[plateau_idx], profile[plateau_idx]
     _, plateau0 = _edge_from_area(ps, pv, 0.0, 0.0)
-    # Start the tail where the profile is still on the plateau: a blurred (or compressed)
-    # edge has a skirt of several pixels, and a tail that starts inside the skirt biases
-    # the edge outwards. Walk out from the plateau while the profile stays above 85 %
-    # (Walking from the inner end, so a noise dip can only move the start inwards: noisier,
-    # never biased.)
-    start = float(INNER_START)
-    if plateau0 > 0:
-        i = 0
-        while s[i + 1] <= INNER_START and profile[i + 1] >= SKIRT_FRACTION * plateau0:
-            i += 1
-        start = float(s[i])
-    tail = s >= start - 1e-9
-    s0 = start - 0.5 * STEP_PX
-    area = STEP_PX * float(profile[tail].sum())
-    s_tip, plateau = _edge_from_area(ps, pv, s0, area)
+    if not plateau0 > 0:
+        return None
+    # First estimate: the area method over the whole tail, started where the profile is
+    # still on the plateau (walking out from the inner end while it stays above 85 %).
+    i = 0
+    while s[i + 1] <= INNER_START and profile[i + 1] >= SKIRT_FRACTION * plateau0:
+        i += 1
+    tail0 = s >= float(s[i]) - 1e-9
+    s0 = float(s[i]) - 0.5 * STEP_PX
+    s_tip, plateau = _edge_from_area(ps, pv, s0, STEP_PX * float(profile[tail0].sum()))
+    if not (math.isfinite(s_tip) and plateau > 0):
+        return None
+    n_tail, n_plat = int(tail0.sum()), len(ps)
+    for _ in range(EDGE_PASSES):
+        # Area method over a short window around the edge: the blur skirt fits inside it,
+        # and the noise of far tail samples (and the wing's taper far inside) stays out.
+        lo = s_tip - TAIL_INNER_PX
+        hi = s_tip + TAIL_OUTER_PX
+        tail = (s >= lo - 1e-9) & (s <= hi + 1e-9)
+        plat = (s < lo - 1e-9) & (s >= lo - PLATEAU_PX - 1e-9)
+        if int(tail.sum()) < 2 or int(plat.sum()) < 3:
+            break
+        plateau = float(np.median(profile[plat]))
+        p_new = float(np.median(profile[plat]))
+        if not p_new > 0:
+            break
+        first = float(s[tail][0])
+        e_new = first - 0.5 * STEP_PX + STEP_PX * float(profile[tail].sum()) / p_new
+        if not -inner_px <= e_new <= OUTER_SAMPLES + 0.5:
+            break
+        s_tip, plateau, s0 = e_new, p_new, first - 0.5 * STEP_PX
+        n_tail, n_plat = int(tail.sum()), int(plat.sum())
     snr = plateau / max(sigma_n_row, 1e-6)
-    if not math.isfinite(s_tip) or plateau <= 0 or snr < 1.5:
+    if not math.isfinite(s_tip) or plateau <= 0 or snr < 1.5 or n_tail == 0:
         return None
     # Beyond the sampled stretch the estimate means nothing; the next iteration re-centres.
     s_tip = float(np.clip(s_tip, -inner_px, OUTER_SAMPLES + 0.5))
     near = (s >= INNER_START - 2) & (s <= 0)
     g = np.clip(sign * patch[near].sum(axis=0), 0.0, None)
     t_c = float((g * t).sum() / g.sum()) if g.sum() > 0 else 0.0
-    sigma_s = sigma_n_row * math.sqrt(int(tail.sum()) * STEP_PX) / plateau
+    sigma_s = sigma_n_row * math.sqrt(n_tail * STEP_PX) / plateau
     # The plateau is noisy too: its relative error scales the integrated distance.
-    rel_plateau = sigma_n_row / math.sqrt(max(len(ps) * STEP_PX, 1.0)) / plateau
+    rel_plateau = sigma_n_row / math.sqrt(max(n_plat * STEP_PX, 1.0)) / plateau
     sigma_s = math.hypot(sigma_s, rel_plateau * (s_tip - s0))
     uv = crude_uv + s_tip * outward + t_c * normal
     return TipEstimate(np.asarray(uv, dtype=np.float64), float(sigma_s), float(snr))
