@@ -76,10 +76,13 @@ class FakeVehicle:
         if key is not None:
             self.conn.setup_signing(key, sign_outgoing=True, link_id=9)
         self.received: list[tuple[float, Any]] = []
+        self.bad: list[str] = []
 
     def drain(self, now_s: float) -> None:
         while (m := self.conn.recv_msg()) is not None:
             self.received.append((now_s, m))
+            if m.get_type() == "BAD_DATA":  # say why and from where, for the failure message
+                self.bad.append(f"{getattr(m, 'reason', '?')} from {self.conn.last_address}")
 
     def heartbeat(self) -> None:
         self.conn.mav.heartbeat_send(
@@ -171,7 +174,7 @@ def test_all_profiles_decode_signed_at_rate(vehicle: FakeVehicle, tmp_path: Path
         fly(up, vehicle, clock, 22.0)
         status = up.status()
     rx = [m for _, m in vehicle.received]
-    assert rx and all(m.get_type() != "BAD_DATA" for m in rx)
+    assert rx and all(m.get_type() != "BAD_DATA" for m in rx), vehicle.bad
     assert all(m.get_signed() for m in rx)
     # the vehicle's parser verified each signature with its key: flip its key and none pass
     types = {m.get_type() for m in rx}
