@@ -81,7 +81,9 @@ class ChainConfig:
     min_quality: measurements below are not used as fixes; min_aspect: smallest span /
     thickness of a blob measured as a wing line; tip_iterations: refinement passes per tip;
     span_noise_floor_px: added in
-    quadrature to the span sigma (compression and shake; ~1 px measured on mp4v video);
+    quadrature to the span sigma (shake and what the contrast-dependent tip term of
+    service.vision.wingtips leaves; residual scatter ~0.35-0.5 px at high tip contrast on
+    rendered mp4v video);
     reinit_after_s: without a confirmed track for this long, the background is re-initialised;
     tracker_gate_hits: fixes a track needs before the search is confined to its gate (until
     then every tentative_full_every-th frame searches the whole frame, and afterwards every
@@ -121,7 +123,7 @@ class ChainConfig:
     span_slack_px: float = 3.0
     max_search_span_frac: float = 0.5
     min_quality: float = 0.05
-    span_noise_floor_px: float = 1.0
+    span_noise_floor_px: float = 0.5
     min_aspect: float = 0.0
     tip_iterations: int = 3
     reinit_after_s: float = 1.5

@@ -53,6 +53,12 @@ INNER_START = -2
 STEP_PX = 0.5
 # Floor on the span sigma: what the model cannot know (PSF asymmetry, compression).
 SIGMA_SPAN_FLOOR_PX = 0.25
+# Tip error that does not average out and grows as the tip's contrast falls: compression
+# blocks flatten and shift a faint tip, and the wing thins towards it. Measured from the
+# residuals against truth on rendered mp4v approaches (seed 1, 200-1000 m): the robust
+# scatter plus bias of the span goes as ~28 px / snr (snr: plateau over profile noise), i.e.
+# TIP_SIGMA_SNR_PX / snr per tip, in quadrature with the white-noise sigma.
+TIP_SIGMA_SNR_PX = 20.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -225,7 +231,8 @@ def measure_wingtips(
         tips = np.array([left.uv, right.uv])
     assert est is not None
     span = float(np.hypot(*(tips[1] - tips[0])))
-    sigma_span = math.sqrt(est[0].sigma_s_px ** 2 + est[1].sigma_s_px ** 2 + SIGMA_SPAN_FLOOR_PX**2)
+    var_tips = sum(e.sigma_s_px**2 + (TIP_SIGMA_SNR_PX / max(e.snr, 1e-3)) ** 2 for e in est)
+    sigma_span = math.sqrt(var_tips + SIGMA_SPAN_FLOOR_PX**2)
     snr = min(est[0].snr, est[1].snr)
     quality = float(np.clip(snr / (snr + 5.0), 0.0, 1.0) * min(1.0, span / 12.0))
     if tips[0, 0] > tips[1, 0]:
