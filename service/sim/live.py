@@ -3,8 +3,9 @@
 Used by `runway-tracker serve` when no camera is configured. It behaves like a camera: frames
 come at the scenario's frame rate on the injected clock; if the consumer falls behind, the
 frames it missed are dropped (counted in `dropped_frames`), never queued. The scenario loops
-(approach again from the start). `t_capture_s` is the clock's reading when the frame is
-rendered (time.monotonic by default, as for a real camera grab). With `codec_quality` set,
+(approach again from the start). In real time, `t_capture_s` is the frame's scheduled
+exposure instant on the clock (time.monotonic by default), not the end of its rendering;
+otherwise the clock's reading at render. With `codec_quality` set,
 each frame goes through a JPEG encode/decode round trip to imitate the camera's codec.
 """
 
@@ -94,7 +95,9 @@ class SimulatedCamera:
         if not self._loop and k >= n:
             return None
         img, truth = self._renderer.render(k % n)
-        t_capture = self._clock()
+        # The picture shows the scene at its scheduled exposure instant, so that is its capture
+        # time; rendering (~30 ms) plays the part of sensor readout and transfer latency.
+        t_capture = self._t0 + k / fps if self._realtime and self._t0 is not None else self._clock()
         if self._quality is not None:
             ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, self._quality])
             if not ok:

@@ -95,3 +95,17 @@ def test_read_outside_with_block_is_an_error(small_scenario: Scenario) -> None:
 def test_bad_codec_quality(small_scenario: Scenario) -> None:
     with pytest.raises(SourceError, match="codec_quality"):
         SimulatedCamera(small_scenario, codec_quality=0)
+
+
+def test_capture_time_is_the_scheduled_exposure_not_the_render_end(
+    small_scenario: Scenario,
+) -> None:
+    clk = FakeClock()
+    cam = SimulatedCamera(small_scenario, clock=clk, sleep=clk.sleep, codec_quality=None)
+    with cam:
+        first = cam.read()
+        clk.now += 0.55  # consumer late: frame 5 is due, its exposure was at t0 + 0.5 s
+        late = cam.read()
+    assert first is not None and late is not None
+    assert late.t_capture_s - first.t_capture_s == pytest.approx(0.5)
+    assert late.t_capture_s < clk.now
