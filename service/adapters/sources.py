@@ -48,7 +48,28 @@ def _u8(image: object) -> np.ndarray[tuple[int, ...], np.dtype[np.uint8]] | None
     return np.ascontiguousarray(image)
 
 
-class _ClosingMixin:
+class _SourceBase:
+    """What every source here shares: the FrameSource properties and the context manager.
+
+    Subclasses set `_size_wh`, `_fps` (0.0 or non-finite = unknown) and `_corrupt`.
+    """
+
+    _size_wh: tuple[int, int]
+    _fps: float
+    _corrupt: int
+
+    @property
+    def size_wh(self) -> tuple[int, int]:
+        return self._size_wh
+
+    @property
+    def nominal_fps(self) -> float:
+        return self._fps if math.isfinite(self._fps) and self._fps > 0 else 0.0
+
+    @property
+    def corrupt_frames(self) -> int:
+        return self._corrupt
+
     def __enter__(self) -> Self:
         return self
 
@@ -64,7 +85,7 @@ class _ClosingMixin:
         raise NotImplementedError
 
 
-class VideoFileSource(_ClosingMixin):
+class VideoFileSource(_SourceBase):
     """A video file decoded by OpenCV's FFmpeg backend (mp4v, H.264, H.265, MJPEG, ...).
 
     t_capture_s is the container timestamp of each frame (CAP_PROP_POS_MSEC); when the
@@ -94,18 +115,6 @@ class VideoFileSource(_ClosingMixin):
         self._corrupt = 0
         self._ended = False
         self._missing = 0
-
-    @property
-    def size_wh(self) -> tuple[int, int]:
-        return self._size_wh
-
-    @property
-    def nominal_fps(self) -> float:
-        return self._fps if math.isfinite(self._fps) and self._fps > 0 else 0.0
-
-    @property
-    def corrupt_frames(self) -> int:
-        return self._corrupt
 
     @property
     def expected_frames(self) -> int:
@@ -169,7 +178,7 @@ class VideoFileSource(_ClosingMixin):
         self._cap.release()
 
 
-class ImageFolderSource(_ClosingMixin):
+class ImageFolderSource(_SourceBase):
     """A folder of images, sorted by name.
 
     Timestamps: from a sidecar CSV (`timestamps.csv` in the folder, or `timestamps_csv`) with
@@ -208,18 +217,6 @@ class ImageFolderSource(_ClosingMixin):
         if first is None:
             raise InputError(f"image folder {d}: no image could be decoded")
         self._size_wh = (int(first.shape[1]), int(first.shape[0]))
-
-    @property
-    def size_wh(self) -> tuple[int, int]:
-        return self._size_wh
-
-    @property
-    def nominal_fps(self) -> float:
-        return self._fps
-
-    @property
-    def corrupt_frames(self) -> int:
-        return self._corrupt
 
     @property
     def expected_frames(self) -> int:
@@ -269,7 +266,7 @@ def _read_sidecar(path: Path) -> dict[str, float]:
     return out
 
 
-class LiveCaptureSource(_ClosingMixin):
+class LiveCaptureSource(_SourceBase):
     """A live camera: a V4L2 device index or an RTSP/HTTP URL (FFmpeg backend).
 
     t_capture_s is clock() at grab (monotonic by default). A read that fails raises
@@ -300,18 +297,6 @@ class LiveCaptureSource(_ClosingMixin):
         self._size_wh = (w, h)
         fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
         self._fps = fps if math.isfinite(fps) and 0 < fps < 1000 else 0.0
-
-    @property
-    def size_wh(self) -> tuple[int, int]:
-        return self._size_wh
-
-    @property
-    def nominal_fps(self) -> float:
-        return self._fps
-
-    @property
-    def corrupt_frames(self) -> int:
-        return self._corrupt
 
     def read(self) -> Frame | None:
         for _ in range(MAX_CONSECUTIVE_FAILURES):
