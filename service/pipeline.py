@@ -135,7 +135,11 @@ class ChainConfig:
     consistency_min_fixes: int = 7
     max_range_scatter: float = 0.05
     tracker: TrackStage = field(default_factory=ApproachFilter)
-    integrity: IntegrityConfig = field(default_factory=IntegrityConfig)
+    # The chain requires positive evidence of flight: a still cloud feature whose fixes
+    # agree with each other is never valid (issue 4).
+    integrity: IntegrityConfig = field(
+        default_factory=lambda: IntegrityConfig(flight_evidence=True)
+    )
     bearing_floor_px: float = 0.15
     edge_margin_px: float = 3.0
     fin_arm_m: float | None = None

@@ -11,6 +11,12 @@ The output is valid only while ALL of these hold:
 - the last gated fix is no older than `max_fix_age_s`;
 - PL <= alert limit AL = alert_limit_m + alert_limit_range_frac * range;
 - the track is not confidently slower than min_speed_mps or faster than max_speed_mps;
+- (with `flight_evidence`, on in the chain) positive evidence of flight: tracked for at
+  least `min_flight_evidence_s`, and speed - flight_evidence_k * sigma >= min_speed_mps,
+  sigma the velocity's 1-sigma along its own direction. The velocity state carries range
+  rate and bearing rate together, so an aircraft flying straight at the camera (small
+  bearing rate, clear range rate) passes; a still cloud feature whose fixes agree with
+  each other does not;
 - the filter is consistent: its running normalised innovation squared stays below
   `max_nis_avg` (3 is nominal for 3 measured components);
 - every number is finite and the monitor itself ran: any exception inside it, or a
@@ -51,7 +57,12 @@ class IntegrityConfig:
     shake, residual distortion; e.g. 0.15 px / focal length), added across the line of sight
     to the reported covariance; min_speed_mps / max_speed_mps: an aircraft on approach or
     climb-out moves at flying speed: a confirmed track of a still object (a tree top, a
-    cloud feature) or of something impossibly fast is not the aircraft."""
+    cloud feature) or of something impossibly fast is not the aircraft; min_flight_evidence_s
+    / flight_evidence_k: the time window and the sigma multiple of the evidence of flight
+    (until a track shows it is flying at >= min_speed_mps it is not valid); flight_evidence:
+    whether that rule applies (the chain, service.pipeline.ChainConfig, turns it on; off by
+    default here only because a bare filter fed from 1500 m cannot show it within the first
+    frames, see the report on issue 4)."""
 
     alert_limit_m: float = 10.0
     alert_limit_range_frac: float = 0.1
@@ -62,6 +73,9 @@ class IntegrityConfig:
     bearing_floor_rad: float = 0.0
     min_speed_mps: float = 8.0
     max_speed_mps: float = 120.0
+    flight_evidence: bool = False
+    min_flight_evidence_s: float = 0.2
+    flight_evidence_k: float = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,11 +153,30 @@ def _assess(track: TrackState | None, t_s: float, cfg: IntegrityConfig) -> Integ
         reason = "protection-level-exceeds-alert-limit"
     elif not _plausible_speed(track, cfg):
         reason = "implausible-speed"
+    elif cfg.flight_evidence and not _flying(track, t_s, cfg):
+        reason = "no-evidence-of-flight"
     elif nis_avg is not None and not float(nis_avg) <= cfg.max_nis_avg:
         reason = "filter-inconsistent"
     elif not all(math.isfinite(v) for v in (sh, sv, sr)):
         reason = "non-finite"
     return IntegrityReport(sh, sv, sr, pl, al, reason == "ok", reason)
+
+
+def _flying(track: TrackState, t_s: float, cfg: IntegrityConfig) -> bool:
+    """Positive evidence of flight: tracked for >= min_flight_evidence_s (a track without a
+    start time has none) and speed - k * sigma_along >= min_speed_mps, sigma_along the
+    velocity's 1-sigma along its own direction. The velocity is the camera-frame rate of
+    the position, range rate and bearing rate together."""
+    started = getattr(track, "started_t_s", None)
+    if started is None or not t_s - float(started) >= cfg.min_flight_evidence_s:
+        return False
+    v = np.asarray(track.x[3:], dtype=np.float64)
+    speed = float(np.linalg.norm(v))
+    if not (math.isfinite(speed) and speed > 0.0):
+        return False
+    u = v / speed
+    sig = math.sqrt(max(float(u @ track.p[3:, 3:] @ u), 0.0))
+    return speed - cfg.flight_evidence_k * sig >= cfg.min_speed_mps
 
 
 def _plausible_speed(track: TrackState, cfg: IntegrityConfig) -> bool:
