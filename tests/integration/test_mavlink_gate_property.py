@@ -17,12 +17,12 @@ from hypothesis import strategies as st
 from service.adapters.mavlink_link import Uplink
 from tests.integration.test_mavlink_uplink import (
     STATION,
-    WALL0,
     FakeVehicle,
     free_udp_port,
     guidance_at,
     settings_for,
     vehicle_port,
+    wall_base_s,
 )
 from tests.unit.guidance.test_gate import fix_streams
 
@@ -36,6 +36,7 @@ class DriftingClock:
 
     def __init__(self, seed: int) -> None:
         self.t = 100.0
+        self.wall0 = wall_base_s()
         self.rng = np.random.default_rng(seed)
 
     def __call__(self) -> float:
@@ -43,7 +44,7 @@ class DriftingClock:
         return self.t
 
     def wall(self) -> float:
-        return WALL0 + self.t  # no advance: utc_send matches the gate's reading exactly
+        return self.wall0 + self.t  # no advance: utc_send matches the gate's reading exactly
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -38,9 +38,15 @@ from tests.unit.guidance._scene import make_station, on_glide_path, track_at
 KEY = bytes.fromhex("5a" * 16 + "c3" * 16)
 WRONG_KEY = bytes(range(32))
 STATION = make_station()
-# Fake UTC at t = 0, near the real time: a receiver refuses a new signed stream whose
-# timestamp is more than a minute behind its own clock.
-WALL0 = float(int(time.time())) - 100.0
+
+
+def wall_base_s() -> float:
+    """Fake UTC at station time 0, near the real time *now*: a receiver refuses a new signed
+    stream whose timestamp is more than a minute behind its own clock, so the base is taken
+    when a clock is made, never at import (a long suite would leave it minutes behind)."""
+    return float(int(time.time())) - 100.0
+
+
 SPEED_MPS = 60.0
 
 
@@ -49,12 +55,13 @@ class FakeClock:
 
     def __init__(self) -> None:
         self.t = 100.0
+        self.wall0 = wall_base_s()
 
     def __call__(self) -> float:
         return self.t
 
     def wall(self) -> float:
-        return WALL0 + self.t
+        return self.wall0 + self.t
 
     def advance(self, dt: float) -> None:
         self.t += dt
@@ -193,10 +200,10 @@ def test_all_profiles_decode_signed_at_rate(vehicle: FakeVehicle, tmp_path: Path
     hb_times = [t for t, m in vehicle.received if m.get_type() == "HEARTBEAT"]
     assert rate_hz(hb_times) == pytest.approx(1.0, rel=0.10)
     # guidance only after the 2 s hold-off from the first good frame with a live link
-    assert gps[0].time_usec * 1e-6 - (WALL0 + 100.0) >= 2.0
+    assert gps[0].time_usec * 1e-6 - (clock.wall0 + 100.0) >= 2.0
     # every GPS_INPUT agrees with the truth within the 2-sigma it claims
     for m in gps:
-        cap_t = m.time_usec * 1e-6 - WALL0
+        cap_t = m.time_usec * 1e-6 - clock.wall0
         lla = camera_to_geodetic(STATION, runway_to_camera(STATION, truth_rwy(cap_t)[0]))
         dn = (m.lat * 1e-7 - lla[0]) * 111_000.0
         de = (m.lon * 1e-7 - lla[1]) * 111_000.0 * math.cos(math.radians(lla[0]))
@@ -257,7 +264,7 @@ def test_nothing_but_heartbeat_while_disarmed_then_arm(
         fly(up, vehicle, clock, 2.0)
         gps = vehicle.of_type("GPS_INPUT")
         # the track had been good for > hold-off already: guidance flows at once
-        assert gps and gps[0].time_usec * 1e-6 - WALL0 <= t_arm + 0.2
+        assert gps and gps[0].time_usec * 1e-6 - clock.wall0 <= t_arm + 0.2
         up.disarm()
         n = len(vehicle.of_type("GPS_INPUT"))
         fly(up, vehicle, clock, 2.0)
@@ -331,7 +338,7 @@ def test_link_loss_cycles(vehicle: FakeVehicle, tmp_path: Path) -> None:
             clock.advance(0.025)
             seq += 1
         losses = up.status().link_losses
-    gps_caps = [m.time_usec * 1e-6 - WALL0 for m in vehicle.of_type("GPS_INPUT")]
+    gps_caps = [m.time_usec * 1e-6 - clock.wall0 for m in vehicle.of_type("GPS_INPUT")]
     expected_losses = ambiguous = 0
     silences = [(a, b) for a, b in itertools.pairwise(sent_hb) if b - a > 1.06]
     assert len(silences) == len([g for g in gaps if g > 1.06])
