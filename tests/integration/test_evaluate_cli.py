@@ -188,6 +188,11 @@ def test_given_clock_offset_is_used(run_dir: Path, track_csv: Path, tmp_path: Pa
     assert align["clock_offset_s"] == 95.35 and align["clock_offset_estimated"] is False
 
 
+def _argv(track: Path, truth: Path, out: Path, *extra: str) -> list[str]:
+    """`runway-tracker evaluate` arguments for a track, a truth and an output folder."""
+    return ["evaluate", "--track", str(track), "--truth", str(truth), "--out", str(out), *extra]
+
+
 def _fail(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     assert main(argv) == 2
     return capsys.readouterr().err
@@ -199,15 +204,7 @@ def test_track_missing_columns(
     bad = tmp_path / "t.csv"
     bad.write_text("frame,time_s,x_m\n0,0.0,1.0\n", encoding="utf-8")
     err = _fail(
-        [
-            "evaluate",
-            "--track",
-            str(bad),
-            "--truth",
-            str(run_dir / "truth.csv"),
-            "--out",
-            str(tmp_path / "o"),
-        ],
+        _argv(bad, run_dir / "truth.csv", tmp_path / "o"),
         capsys,
     )
     assert "missing column(s) valid, range_m, y_m, z_m" in err
@@ -243,15 +240,7 @@ def test_gps_without_camera_pose(
     run_dir: Path, track_csv: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     err = _fail(
-        [
-            "evaluate",
-            "--track",
-            str(track_csv),
-            "--truth",
-            str(run_dir / "gps.csv"),
-            "--out",
-            str(tmp_path / "o"),
-        ],
+        _argv(track_csv, run_dir / "gps.csv", tmp_path / "o"),
         capsys,
     )
     assert "--camera-pose" in err
@@ -263,15 +252,7 @@ def test_unwritable_out_dir(
     f = tmp_path / "file"
     f.write_text("", encoding="utf-8")
     err = _fail(
-        [
-            "evaluate",
-            "--track",
-            str(track_csv),
-            "--truth",
-            str(run_dir / "truth.csv"),
-            "--out",
-            str(f / "o"),
-        ],
+        _argv(track_csv, run_dir / "truth.csv", f / "o"),
         capsys,
     )
     assert "not writable" in err
@@ -281,15 +262,7 @@ def test_missing_truth_file(
     track_csv: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     err = _fail(
-        [
-            "evaluate",
-            "--track",
-            str(track_csv),
-            "--truth",
-            str(tmp_path / "none.csv"),
-            "--out",
-            str(tmp_path / "o"),
-        ],
+        _argv(track_csv, tmp_path / "none.csv", tmp_path / "o"),
         capsys,
     )
     assert "not found" in err
@@ -301,15 +274,7 @@ def test_unrecognised_truth_csv(
     other = tmp_path / "other.csv"
     other.write_text("a,b\n1,2\n", encoding="utf-8")
     err = _fail(
-        [
-            "evaluate",
-            "--track",
-            str(track_csv),
-            "--truth",
-            str(other),
-            "--out",
-            str(tmp_path / "o"),
-        ],
+        _argv(track_csv, other, tmp_path / "o"),
         capsys,
     )
     assert "neither a truth CSV" in err
@@ -321,15 +286,7 @@ def test_non_numeric_cell(
     bad = tmp_path / "t.csv"
     bad.write_text("frame,time_s,valid,range_m,x_m,y_m,z_m\n0,0.0,1,abc,1,2,3\n", encoding="utf-8")
     err = _fail(
-        [
-            "evaluate",
-            "--track",
-            str(bad),
-            "--truth",
-            str(run_dir / "truth.csv"),
-            "--out",
-            str(tmp_path / "o"),
-        ],
+        _argv(bad, run_dir / "truth.csv", tmp_path / "o"),
         capsys,
     )
     assert "line 2: column range_m is not a number" in err
