@@ -51,6 +51,7 @@ from service.vision.foreground import (
     foreground_mask,
     robust_noise_sigma,
 )
+from service.vision.line_tips import fuselage_centre, measure_line_tips
 from service.vision.target import (
     Candidate,
     Expectation,
@@ -62,6 +63,10 @@ from service.vision.wingtips import measure_wingtips
 
 # Refined span vs the blob's binary span: beyond this ratio the refinement ran off the wing.
 MAX_SPAN_REFINE_RATIO = 1.4
+# Far-range line measurement: the crude axis is used only for a blob this elongated, and a
+# span this far (relative) from the guess is measured again with the new span as the guess.
+LINE_AXIS_MIN_ASPECT = 3.0
+LINE_REGUESS = 0.15
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,7 +104,13 @@ class ChainConfig:
     the line of sight to the reported covariance; edge_margin_px: a tip this close to the
     image border is no wingspan measurement (the wing may continue outside); fin_arm_m:
     distance from the wing tips back to the top of the fin, which enables the image yaw
-    (crab) measurement (None = off).
+    (crab) measurement (None = off); line_span_px: below this span (predicted, or the mask's
+    while searching) the wing is measured as a thin line through the fuselage
+    (service.vision.line_tips) instead of from the mask's end points; span_floor_px /
+    line_span_floor_px: 1-sigma span error that does not average out over frames, of the mask
+    and of the line method (measured on rendered mp4v approaches: median span errors of
+    -0.6 to -1.0 px at 300-800 m, -1.0 to -2.3 px at 1-2 km), reported along the line of
+    sight as span_floor / span (the protection level then keeps an unsure far track invalid).
     """
 
     wingspan_m: float
@@ -143,6 +154,9 @@ class ChainConfig:
     bearing_floor_px: float = 0.15
     edge_margin_px: float = 3.0
     fin_arm_m: float | None = None
+    line_span_px: float = 28.0
+    span_floor_px: float = 0.3
+    line_span_floor_px: float = 1.2
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.wingspan_m) and self.wingspan_m > 0):
@@ -302,14 +316,21 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     target = select_target(cands, _span_bounds(state, w), expect, high, prefer)
     if target is None:
         return None, None, noise, None
-    meas = measure_wingtips(diff, (x0, y0), target, sigma, cfg.tip_iterations)
+    # Far range (a small predicted span, or while searching a blob below half that size that
+    # the mask's end points cannot measure as a near wing): the wing as a thin line through
+    # the fuselage. The line model ignores dihedral, so nearer wings (a larger blob holding
+    # only part of its wing) are not given to it.
+    guess = expect.span_px if expect is not None else target.span_px
+    meas = None
+    if guess >= cfg.line_span_px or expect is None:
+        meas = _measure_mask(diff, (x0, y0), target, sigma, cfg)
+    small = guess < cfg.line_span_px if expect is not None else guess < 0.5 * cfg.line_span_px
+    if small and (meas is None or meas.span_px < cfg.line_span_px):
+        meas = _measure_line(fg.diff, (x0, y0), target, sigma, guess, widen=expect is None)
+        if expect is None and meas is not None and meas.span_px >= cfg.line_span_px:
+            # A nearer aircraft's wing the mask did not hold: not the line method's regime.
+            meas = None
     if meas is None or meas.quality < cfg.min_quality:
-        return target, None, noise, None
-    if target.aspect < cfg.min_aspect or not (
-        1.0 / MAX_SPAN_REFINE_RATIO < meas.span_px / target.span_px < MAX_SPAN_REFINE_RATIO
-    ):
-        # A compact blob is a fuselage whose thin wings are lost in noise or compression:
-        # its span would put the aircraft twice as far. Not a wingspan measurement.
         return target, None, noise, None
     tips = meas.tips_uv
     m = cfg.edge_margin_px
@@ -322,6 +343,53 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     if cfg.fin_arm_m is not None:
         yaw = yaw_from_fin(diff, (x0, y0), meas.tips_uv, sigma, cfg.wingspan_m, cfg.fin_arm_m)
     return target, replace(meas, sigma_span_px=sigma_span), noise, yaw
+
+
+def _measure_mask(
+    diff: np.ndarray, origin_xy: tuple[int, int], target: Candidate, sigma: float, cfg: ChainConfig
+) -> WingspanMeasurement | None:
+    """The mask's end points refined from the grey levels (service.vision.wingtips), or None
+    when the refinement fails or runs far from the blob's own span."""
+    meas = measure_wingtips(diff, origin_xy, target, sigma, cfg.tip_iterations)
+    if meas is None or target.aspect < cfg.min_aspect:
+        return None
+    if not 1.0 / MAX_SPAN_REFINE_RATIO < meas.span_px / target.span_px < MAX_SPAN_REFINE_RATIO:
+        # A compact blob is a fuselage whose thin wings are lost in noise or compression:
+        # its span would put the aircraft twice as far. Not a wingspan measurement.
+        return None
+    return meas
+
+
+def _measure_line(
+    diff: np.ndarray,
+    origin_xy: tuple[int, int],
+    target: Candidate,
+    sigma: float,
+    guess: float,
+    *,
+    widen: bool,
+) -> WingspanMeasurement | None:
+    """Far range: the wing as a thin line through the fuselage (service.vision.line_tips).
+
+    The first guess of the span is the track's prediction or the mask's extent; when the
+    profile finds a span far from it, the measurement is taken again with that span. widen
+    (searching): a blob that is only the fuselage of a nearer aircraft has wings beyond the
+    first guess's reach, so larger guesses are tried too.
+    """
+    centre = fuselage_centre(diff, origin_xy, target.bbox_xyxy)
+    e = target.crude_tips_uv[1] - target.crude_tips_uv[0]
+    axis = e if target.aspect >= LINE_AXIS_MIN_ASPECT else np.array([1.0, 0.0])
+    for g0 in (max(guess, 6.0), *((2.0 * guess, 4.0 * guess) if widen else ())):
+        g = g0
+        meas = measure_line_tips(diff, origin_xy, centre, axis, g, sigma)
+        for _ in range(2):
+            if meas is None or abs(meas.span_px / g - 1.0) < LINE_REGUESS:
+                break
+            g = meas.span_px
+            meas = measure_line_tips(diff, origin_xy, centre, axis, g, sigma)
+        if meas is not None:
+            return meas
+    return None
 
 
 def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
@@ -389,7 +457,11 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     out = _output(
         frame, t_s=t_s, track=new_track, meas=meas, fix=fix, gate=gate, consistent=consistent
     )
-    icfg = replace(cfg.integrity, bearing_floor_rad=cfg.bearing_floor_px / state.cam.fx)
+    icfg = replace(
+        cfg.integrity,
+        bearing_floor_rad=cfg.bearing_floor_px / state.cam.fx,
+        range_floor_frac=_range_floor_frac(state, new_track),
+    )
     out = apply_integrity(out, new_track, icfg)
     out = replace(out, valid=out.valid and consistent)
     if new_track is not None and new_track.status == TrackStatus.CONFIRMED:
@@ -399,6 +471,19 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
         guard, out,
     )  # fmt: skip
     return new_state, out
+
+
+def _range_floor_frac(state: ChainState, track: TrackState | None) -> float:
+    """Relative range error that filtering cannot remove: the systematic span error of the
+    method that measures at the track's span (line or mask) over that span."""
+    cfg = state.cfg
+    if track is None or not track.x[2] > 1.0:
+        return 0.0
+    span_px = (
+        math.sqrt(state.cam.fx * state.cam.fy) * cfg.wingspan_m / float(np.linalg.norm(track.x[:3]))
+    )
+    floor = cfg.line_span_floor_px if span_px < cfg.line_span_px else cfg.span_floor_px
+    return floor / max(span_px, 1.0)
 
 
 def _recent_scatter(

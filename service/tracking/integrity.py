@@ -55,7 +55,10 @@ class IntegrityConfig:
     limit of the running NIS; max_frame_gap_s: frames older than this are stale;
     bearing_floor_rad: 1-sigma direction error that does not average out over frames (mast
     shake, residual distortion; e.g. 0.15 px / focal length), added across the line of sight
-    to the reported covariance; min_speed_mps / max_speed_mps: an aircraft on approach or
+    to the reported covariance; range_floor_frac: relative 1-sigma range error that does not
+    average out (a systematic span error over the span: the chain sets it from the predicted
+    span each frame), added along the line of sight; min_speed_mps / max_speed_mps: an
+    aircraft on approach or
     climb-out moves at flying speed: a confirmed track of a still object (a tree top, a
     cloud feature) or of something impossibly fast is not the aircraft; min_flight_evidence_s
     / flight_evidence_k: the time window and the sigma multiple of the evidence of flight
@@ -71,6 +74,7 @@ class IntegrityConfig:
     max_nis_avg: float = 12.0
     max_frame_gap_s: float = 0.08
     bearing_floor_rad: float = 0.0
+    range_floor_frac: float = 0.0
     min_speed_mps: float = 8.0
     max_speed_mps: float = 120.0
     flight_evidence: bool = False
@@ -107,17 +111,25 @@ def accuracies(pos_cam_m: FloatArray, cov_cam_m2: FloatArray) -> tuple[float, fl
 
 
 def reported_cov(
-    pos_cam_m: FloatArray, cov_cam_m2: FloatArray, bearing_floor_rad: float
+    pos_cam_m: FloatArray,
+    cov_cam_m2: FloatArray,
+    bearing_floor_rad: float,
+    range_floor_frac: float = 0.0,
 ) -> FloatArray:
     """(3, 3) position covariance as reported: the filter's plus (R sigma_b)^2 across the
-    line of sight (a direction error the filter cannot average away)."""
+    line of sight (a direction error the filter cannot average away) and (R f_r)^2 along it
+    (a relative range error that does not average away: a span measured short by the same
+    fraction of a pixel frame after frame)."""
     p = np.asarray(pos_cam_m, dtype=np.float64)
     r = float(np.linalg.norm(p))
     c = np.asarray(cov_cam_m2, dtype=np.float64)
-    if not (bearing_floor_rad > 0.0 and r > 0.0):
+    if not (r > 0.0 and (bearing_floor_rad > 0.0 or range_floor_frac > 0.0)):
         return c.copy()
     u = p / r
-    return np.asarray(c + (r * bearing_floor_rad) ** 2 * (np.eye(3) - np.outer(u, u)))
+    uu = np.outer(u, u)
+    across = (r * max(bearing_floor_rad, 0.0)) ** 2 * (np.eye(3) - uu)
+    along = (r * max(range_floor_frac, 0.0)) ** 2 * uu
+    return np.asarray(c + across + along)
 
 
 def assess(track: TrackState | None, t_s: float, cfg: IntegrityConfig) -> IntegrityReport:
@@ -137,7 +149,7 @@ def _assess(track: TrackState | None, t_s: float, cfg: IntegrityConfig) -> Integ
     pos = track.x[:3]
     if not (np.all(np.isfinite(track.x)) and np.all(np.isfinite(track.p)) and pos[2] > 0):
         return IntegrityReport(nan, nan, nan, nan, nan, False, "non-finite")
-    cov = reported_cov(pos, track.p[:3, :3], cfg.bearing_floor_rad)
+    cov = reported_cov(pos, track.p[:3, :3], cfg.bearing_floor_rad, cfg.range_floor_frac)
     sh, sv, sr = accuracies(pos, cov)
     lam = float(np.linalg.eigvalsh(0.5 * (cov + cov.T)).max())
     pl = cfg.protection_k * math.sqrt(max(lam, 0.0))
@@ -195,7 +207,7 @@ def apply(out: TrackOutput, track: TrackState | None, cfg: IntegrityConfig) -> T
         pl = rep.protection_level_m if math.isfinite(rep.protection_level_m) else None
         cov = out.cov_cam_m2
         if cov is not None and out.pos_cam_m is not None:
-            cov = reported_cov(out.pos_cam_m, cov, cfg.bearing_floor_rad)
+            cov = reported_cov(out.pos_cam_m, cov, cfg.bearing_floor_rad, cfg.range_floor_frac)
         return replace(out, valid=bool(out.pos_cam_m is not None and rep.valid),
                        protection_level_m=pl, cov_cam_m2=cov)  # fmt: skip
     except Exception:

@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 
 from service.tracking.filter import FilterTrack
-from service.tracking.integrity import IntegrityConfig, accuracies, apply, assess, stale
+from service.tracking.integrity import (
+    IntegrityConfig,
+    accuracies,
+    apply,
+    assess,
+    reported_cov,
+    stale,
+)
 from service.tracking.output import TrackOutput, TrackStatus
 from service.tracking.tracker import TrackState
 
@@ -121,3 +128,17 @@ def test_stale_when_no_frame_arrives(now: float, expected: bool) -> None:
     last = _out(_track())
     assert stale(last, now, CFG) is expected
     assert stale(None, 1.0, CFG)
+
+
+def test_range_floor_adds_along_the_line_of_sight_only() -> None:
+    pos = np.array([30.0, -40.0, 1200.0])
+    u = pos / np.linalg.norm(pos)
+    base = np.diag([0.5, 0.5, 4.0])
+    cov = reported_cov(pos, base, 0.0, 0.02)
+    extra = cov - base
+    r = float(np.linalg.norm(pos))
+    assert float(u @ extra @ u) == pytest.approx((0.02 * r) ** 2)
+    across = np.cross(u, [1.0, 0.0, 0.0])
+    across /= np.linalg.norm(across)
+    assert float(across @ extra @ across) == pytest.approx(0.0, abs=1e-9)
+    assert np.array_equal(reported_cov(pos, base, 0.0, 0.0), base)

@@ -1,0 +1,212 @@
+"""Wing tips of a distant aircraft seen as a thin line (paper B section 2.1, step 3, far range).
+
+Beyond ~1 km the wing is a line a fraction of a pixel thick with a few grey levels of
+contrast: the binary mask keeps the fuselage and at best pieces of the wing, so the mask's end
+points (and the area refinement started from them, service.vision.wingtips) do not find the
+tips. Here the wing is measured from the grey levels alone, starting from the fuselage:
+
+1. sample the signed difference on a grid aligned with the wing axis through the fuselage
+   (s along the wing, t across it, half-pixel steps);
+2. subtract, for every s, the median of the samples beside the wing (|t| >= BASE_INNER_PX):
+   compressed video adds block-wise offsets of a few grey levels, as large as a far wing's
+   contrast, and drifting clouds leave smooth residuals; both are flat across a few pixels;
+3. find the wing's offset t0 across the axis and sum a narrow band around it: the profile
+   p(s) (grey levels x pixels per unit s);
+4. per side, walk out from the fuselage until the smoothed profile stays below half of the
+   wing's plateau (the median of p over the wing's outer half), then refine that edge with
+   the area method of service.vision.wingtips: e = s_a + sum_{s >= s_a} p(s) / P over a short
+   window around the edge, P the median plateau just inside it.
+
+Measured against truth on rendered mp4v approaches (seed 1, 1-2.2 km, true fuselage centre):
+span error median ~ -1.0 px, robust scatter 0.8-1.4 px per frame, nearly white from frame to
+frame (compression blocks, not sensor noise, dominate; the white-noise sigma is ~0.1 px).
+LINE_TIP_FLOOR_PX carries that scatter into the reported sigma.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from service.tracking.output import WingspanMeasurement
+from service.vision.background import F32Array
+
+FloatArray = npt.NDArray[np.float64]
+
+STEP_PX = 0.5
+# Across the wing: band summed into the profile (half width) and the side samples that give
+# the per-s baseline, pixels from the wing's line.
+BAND_HALF_PX = 1.5
+BASE_INNER_PX = 3.5
+BASE_OUTER_PX = 6.0
+# Largest offset of the wing's line from the fuselage centre across the axis, pixels.
+MAX_LINE_OFFSET_PX = 2.5
+# The profile is sampled out to this multiple of the half span guess (plus a margin).
+REACH = 1.6
+REACH_MARGIN_PX = 6.0
+# Fuselage half width as a fraction of the span (at least FUSELAGE_MIN_PX): the wing's
+# plateau and the outward walk start beyond it.
+FUSELAGE_FRAC = 0.15
+FUSELAGE_MIN_PX = 2.5
+# Consecutive samples below half the plateau that end the wing.
+END_RUN = 3
+# Area window around the edge (inside, outside) and the plateau stretch inside it, pixels.
+TAIL_INNER_PX = 1.5
+TAIL_OUTER_PX = 2.5
+PLATEAU_PX = 4.0
+EDGE_PASSES = 4
+# Per-tip scatter that the white-noise model does not see (compression), pixels; measured
+# (see the module docstring): span scatter ~1.2 px -> ~0.85 px per tip.
+LINE_TIP_FLOOR_PX = 0.85
+# The smallest plateau signal-to-noise accepted, and the largest fuselage offset from the
+# tips' midpoint as a fraction of the span (a cloud feature is rarely symmetric).
+MIN_SNR = 3.0
+MAX_ASYMMETRY = 0.3
+
+
+def _sample(diff: F32Array, origin_xy: tuple[int, int], grid_uv: FloatArray) -> FloatArray:
+    """Bilinear samples of diff at (..., 2) frame pixel positions; outside the window -> 0."""
+    ox, oy = origin_xy
+    mx = (grid_uv[..., 0] - ox).astype(np.float32)
+    my = (grid_uv[..., 1] - oy).astype(np.float32)
+    out = cv2.remap(diff, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    return np.asarray(out, dtype=np.float64)
+
+
+def _edge(so: FloatArray, po: FloatArray, e: float, s_min: float) -> tuple[float, float] | None:
+    """Area-method edge from a first estimate e on one side's outward profile (so, po).
+
+    Returns (edge s, plateau P) or None when the window or the plateau is unusable.
+    """
+    plateau = math.nan
+    for _ in range(EDGE_PASSES):
+        tail = (so >= e - TAIL_INNER_PX) & (so <= e + TAIL_OUTER_PX)
+        plat = (so < e - TAIL_INNER_PX) & (so >= max(e - TAIL_INNER_PX - PLATEAU_PX, s_min))
+        if int(tail.sum()) < 2 or int(plat.sum()) < 2:
+            return None
+        plateau = float(np.median(po[plat]))
+        if not plateau > 0:
+            return None
+        first = float(so[tail][0]) - 0.5 * STEP_PX
+        e = first + STEP_PX * float(po[tail].sum()) / plateau
+        if not s_min <= e <= float(so[-1]):
+            return None
+    return e, plateau
+
+
+def _side(
+    s: FloatArray, p: FloatArray, direction: float, span_px: float
+) -> tuple[float, float] | None:
+    """One side's edge distance from the centre and its plateau, or None."""
+    idx = np.nonzero(direction * s >= 0)[0]
+    idx = idx[np.argsort(direction * s[idx])]
+    so, po = direction * s[idx], p[idx]
+    fuselage = max(FUSELAGE_MIN_PX, FUSELAGE_FRAC * span_px)
+    outer_wing = (so > fuselage) & (so < 0.45 * span_px)
+    if not np.any(outer_wing):
+        return None
+    plateau = float(np.median(po[outer_wing]))
+    if not plateau > 0:
+        return None
+    smooth = np.convolve(po, np.ones(3) / 3.0, mode="same")
+    below = 0
+    start = int(np.searchsorted(so, fuselage))
+    for k in range(start, len(so)):
+        below = below + 1 if smooth[k] < 0.5 * plateau else 0
+        if below >= END_RUN:
+            e0 = float(so[k - below + 1]) - 0.5 * STEP_PX
+            return _edge(so, po, e0, fuselage)
+    return None
+
+
+def measure_line_tips(  # noqa: PLR0917 - the stage inputs, in the order of the chain
+    diff: F32Array,
+    origin_xy: tuple[int, int],
+    centre_uv: FloatArray,
+    axis_uv: FloatArray,
+    span_guess_px: float,
+    noise_sigma: float,
+) -> WingspanMeasurement | None:
+    """Tips of a thin wing through the fuselage at centre_uv along axis_uv (unit, (2,)).
+
+    diff: (h, w) signed frame - background, window at origin_xy; span_guess_px: the span
+    expected (track prediction, or a first measurement); noise_sigma: per-pixel noise of diff.
+    None when the profile shows no wing on either side or the result is implausible.
+    """
+    if not (span_guess_px > 0 and math.isfinite(span_guess_px)):
+        return None
+    axis = np.asarray(axis_uv, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis)
+    if axis[0] < 0:
+        axis = -axis
+    normal = np.array([-axis[1], axis[0]])
+    reach = 0.5 * REACH * span_guess_px + REACH_MARGIN_PX
+    s = np.arange(-reach, reach + 1e-9, STEP_PX)
+    t = np.arange(-BASE_OUTER_PX, BASE_OUTER_PX + 1e-9, STEP_PX)
+    grid = (
+        np.asarray(centre_uv, dtype=np.float64)[None, None, :]
+        + s[:, None, None] * axis[None, None, :]
+        + t[None, :, None] * normal[None, None, :]
+    )  # (n_s, n_t, 2)
+    d = _sample(diff, origin_xy, grid)  # (n_s, n_t)
+    d = d - np.median(d[:, np.abs(t) >= BASE_INNER_PX], axis=1)[:, None]
+    core = np.abs(s) <= max(2.0, 0.1 * span_guess_px)
+    sign = 1.0 if float(d[core][:, np.abs(t) <= 2.0].sum()) >= 0 else -1.0
+    d = sign * d
+    wing = (np.abs(s) > FUSELAGE_FRAC * span_guess_px) & (np.abs(s) < 0.5 * span_guess_px)
+    if not np.any(wing):
+        return None
+    across = np.convolve(d[wing].sum(axis=0), np.ones(3) / 3.0, mode="same")
+    near = np.abs(t) <= MAX_LINE_OFFSET_PX
+    t0 = float(t[near][int(np.argmax(across[near]))])
+    band = np.abs(t - t0) <= BAND_HALF_PX + 1e-9
+    p = d[:, band].sum(axis=1) * STEP_PX  # (n_s,)
+    sigma_row = noise_sigma * math.sqrt(float(band.sum()) * STEP_PX)
+    left = _side(s, p, -1.0, span_guess_px)
+    right = _side(s, p, 1.0, span_guess_px)
+    if left is None or right is None:
+        return None
+    (e_l, p_l), (e_r, p_r) = left, right
+    span = e_l + e_r
+    snr = min(p_l, p_r) / max(sigma_row, 1e-6)
+    if snr < MIN_SNR or abs(e_r - e_l) > MAX_ASYMMETRY * span:
+        return None
+    tips = np.array([centre_uv - e_l * axis + t0 * normal, centre_uv + e_r * axis + t0 * normal])
+    # White noise of the area sums (a ~4 px window) plus the compression floor, per tip.
+    white = sigma_row * math.sqrt((TAIL_INNER_PX + TAIL_OUTER_PX) / STEP_PX) * STEP_PX
+    var_tip = [(white / p) ** 2 + LINE_TIP_FLOOR_PX**2 for p in (p_l, p_r)]
+    sigma_span = math.sqrt(sum(var_tip))
+    quality = float(snr / (snr + 5.0) * min(1.0, span / 12.0))
+    return WingspanMeasurement(np.asarray(tips, dtype=np.float64), float(span), sigma_span, quality)
+
+
+def fuselage_centre(
+    diff: F32Array, origin_xy: tuple[int, int], bbox_xyxy: tuple[int, int, int, int]
+) -> FloatArray:
+    """(2,) frame pixel of the strongest compact contrast in the box (3x3-smoothed |diff|
+    maximum, then its |diff|-weighted centroid over 5x5): the fuselage of a far aircraft."""
+    ox, oy = origin_xy
+    x0, y0, x1, y1 = bbox_xyxy
+    x0, y0 = max(x0 - ox, 0), max(y0 - oy, 0)
+    x1, y1 = min(x1 - ox, diff.shape[1]), min(y1 - oy, diff.shape[0])
+    a = np.abs(diff[y0:y1, x0:x1])
+    if a.size == 0:
+        return np.array([float(x0 + ox), float(y0 + oy)])
+    sm = cv2.blur(a, (3, 3))
+    iy, ix = np.unravel_index(int(np.argmax(sm)), sm.shape)
+    ya, yb = max(iy - 2, 0), min(iy + 3, a.shape[0])
+    xa, xb = max(ix - 2, 0), min(ix + 3, a.shape[1])
+    w = a[ya:yb, xa:xb].astype(np.float64)
+    yy, xx = np.mgrid[ya:yb, xa:xb]
+    tot = float(w.sum())
+    if tot <= 0:
+        return np.array([float(ix + x0 + ox), float(iy + y0 + oy)])
+    return np.array(
+        [
+            float((w * xx).sum() / tot) + x0 + ox,
+            float((w * yy).sum() / tot) + y0 + oy,
+        ]
+    )
