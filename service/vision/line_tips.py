@@ -15,12 +15,17 @@ tips. Here the wing is measured from the grey levels alone, starting from the fu
 4. per side, walk out from the fuselage until the smoothed profile stays below half of the
    wing's plateau (the median of p over the wing's outer half), then refine that edge with
    the area method of service.vision.wingtips: e = s_a + sum_{s >= s_a} p(s) / P over a short
-   window around the edge, P the median plateau just inside it.
+   window around the edge, P the plateau just inside it. The wing thins towards its tip
+   (taper), so P is taken as a ramp fitted to the plateau samples (RAMP), integrated from s_a
+   to the edge: a flat plateau from further inside would put the edge short.
 
-Measured against truth on rendered mp4v approaches (seed 1, 1-2.2 km, true fuselage centre):
-span error median ~ -1.0 px, robust scatter 0.8-1.4 px per frame, nearly white from frame to
-frame (compression blocks, not sensor noise, dominate; the white-noise sigma is ~0.1 px).
-LINE_TIP_FLOOR_PX carries that scatter into the reported sigma.
+Measured against truth on the rendered mp4v approach (seed 1, 3000 -> 1200 m, in the chain):
+span error median +0.6, +0.5, 0.0, -1.2, -1.4, +0.4 px in the 250 m bands from 1000 to
+2500 m, robust scatter 1.2-1.7 px per frame (without the ramp: -0.9 to -2.4 px). Compression
+blocks, not sensor noise, dominate: the white-noise sigma is ~0.1 px, and faint tips are
+cut at block edges (always short, so it does not average out). LINE_TIP_FLOOR_PX carries the
+scatter into the reported sigma; service.pipeline's line_span_floor_px carries the part that
+does not average out.
 """
 
 from __future__ import annotations
@@ -58,6 +63,11 @@ TAIL_INNER_PX = 1.5
 TAIL_OUTER_PX = 2.5
 PLATEAU_PX = 4.0
 EDGE_PASSES = 4
+# Taper model of the edge (RAMP): fitted on at least RAMP_MIN_SAMPLES plateau samples, the
+# wing may lose at most RAMP_MAX_DROP of its plateau contrast over PLATEAU_PX.
+RAMP = True
+RAMP_MIN_SAMPLES = 5
+RAMP_MAX_DROP = 0.5
 # Per-tip scatter that the white-noise model does not see (compression), pixels; measured
 # (see the module docstring): span scatter ~1.2 px -> ~0.85 px per tip.
 LINE_TIP_FLOOR_PX = 0.85
@@ -91,7 +101,24 @@ def _edge(so: FloatArray, po: FloatArray, e: float, s_min: float) -> tuple[float
         if not plateau > 0:
             return None
         first = float(so[tail][0]) - 0.5 * STEP_PX
-        e = first + STEP_PX * float(po[tail].sum()) / plateau
+        area = STEP_PX * float(po[tail].sum())
+        slope = 0.0
+        if RAMP and int(plat.sum()) >= RAMP_MIN_SAMPLES:
+            # The wing thins towards its tip: P(s) = plateau + slope (s - s_plat), slope <= 0,
+            # and the tail's area is that ramp integrated from `first` to the edge.
+            s_pl = so[plat]
+            slope = min(float(np.polyfit(s_pl - s_pl.mean(), po[plat], 1)[0]), 0.0)
+            slope = max(slope, -RAMP_MAX_DROP * plateau / PLATEAU_PX)
+            plateau = float(np.mean(po[plat]))
+            s_c = float(s_pl.mean())
+        e_new = first + area / plateau
+        if slope < 0.0:
+            for _ in range(4):
+                p_mean = plateau + slope * (0.5 * (first + e_new) - s_c)
+                if not p_mean > 0:
+                    return None
+                e_new = first + area / p_mean
+        e = e_new
         if not s_min <= e <= float(so[-1]):
             return None
     return e, plateau
