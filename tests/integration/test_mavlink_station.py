@@ -1,43 +1,73 @@
-"""The whole station chain (simulated camera -> chain -> Runtime worker -> Uplink) sending
-GPS_INPUT to a fake vehicle over a real UDP socket; the vehicle compares each message with
-the simulator's truth for the frame it came from, against the 2-sigma accuracy the message
-itself claims (issue 7: >= 95 % of the messages).
+"""The whole station (simulated camera -> chain -> Runtime worker -> Uplink) sending to a fake
+vehicle over a real UDP socket; the vehicle checks every message against the simulator's
+truth for the frame it came from (issue 7).
 
-PENDING, so not a collected test yet. Seen on 2026-12-13 (chain at commit f834f18), 600 ->
-300 m: the runtime marks 194 of 301 frames invalid and the good runs never last the 2 s
-hold-off, so no GPS_INPUT leaves (the uplink behaves; the criterion cannot be judged). Run
-outside the runtime, the chain confirms a track ~700-1100 m off while its sigma says ~12 m
-(it follows a ~22 px feature; the true wingspan is ~53 px). Run it:
-    .venv/bin/python -m tests.integration.test_mavlink_station [START_M] [END_M] [ALERT_LIMIT_M]
-It exits 0 when the criterion holds. Rename `check_station_against_truth` to `test_...` once
-the chain passes it.
+Camera: the simulator's approach rendered to an mp4v clip (`simulate_to_dir`, the data path
+of the quality baseline and of `serve --source video.mp4`) and played as a live camera at
+its 30 fps on an injected clock (`ClipCamera`). Not the live `SimulatedCamera` (JPEG q90):
+on its frames the chain finds no valid track at all (measured 2026-12-13 at f348dcf,
+`ChainConfig` defaults: 0 valid of 301 frames at 600 -> 300 m, 0/201 at 300 -> 100 m, 0/301
+at 450 -> 150 m; also 0/217 with raw frames on the quality baseline's scenario, where the
+mp4v clip gives 141/217). There the robust noise of the difference image is ~2.1 grey levels
+(the mp4v encoder leaves ~0.35), the thin wings drown and only the fuselage blob is found
+(30 px of a 45 px span at 680 m), or the track locks on a ~22 px feature 1300 m away.
+
+Segment: approach seed 1, 600 -> 150 m (451 frames, 15 s). With seed 0 the chain holds no
+valid track on any segment tried (800 -> 250 m, 800 -> 150 m at 10 and 30 fps: 0-3 valid
+frames); with seed 1 it confirms at ~510 m and holds from ~395 m. Starting at 600 m rather
+than 800 m keeps the test near 50 s on this machine.
+
+What is checked, each in its own test on one shared run:
+- every message the vehicle receives decodes and is signed with the shared key;
+- GPS_INPUT at the configured 10 Hz (+-10 %), HEARTBEAT at 1 Hz, both from capture/receive
+  times on the injected clock;
+- every GPS_INPUT carries exactly the guidance the runtime published for that capture, and
+  only valid, confirmed guidance after the 2 s hold-off;
+- the truth criterion: the GPS_INPUT position agrees with the simulated truth within twice
+  the accuracy the message claims (horizontal and vertical) in >= 95 % of the messages.
+
+The truth criterion FAILS on this chain, and it is the chain's covariance, not the station:
+the range errors of the confirmed track are 2-4x its own sigma at 300-400 m (e.g. +5.1 m
+against sigma 1.15 m at 332 m; the wingspan fixes themselves are biased by the same ~1.5 %,
+so the filter cannot average it out). `python -m tests.integration.test_mavlink_station`
+prints the share; its test is therefore not collected yet (`pending_test_...`), the rest is.
 
 Time is a fake clock shared by camera, runtime and uplink, so the result does not depend on
-this machine's speed (the track filter sees exact 30 fps timestamps).
+this machine's speed (the track filter sees exact 30 fps timestamps). For capture-to-send
+latency in real time see bench/bench_station_latency.py --uplink.
 """
 
 from __future__ import annotations
 
+import csv
+import json
 import math
 import sys
 import tempfile
+import threading
 import time
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
 
 import numpy as np
+import pytest
 
-from calibration.station import camera_to_geodetic
+from calibration.camera_file import load_camera
+from calibration.station import Station, camera_to_geodetic, load_station
 from service.adapters.mavlink_link import Uplink
+from service.adapters.sources import VideoFileSource
 from service.frame import Frame
-from service.guidance.settings import MavlinkSettings
+from service.guidance.compute import Guidance
+from service.guidance.settings import MavlinkSettings, Profile
 from service.pipeline import ChainConfig
-from service.runtime import Runtime
+from service.runtime import Runtime, Snapshot
 from service.settings import ChainSettings
-from service.sim.live import SimulatedCamera
+from service.sim.output import simulate_to_dir
 from service.sim.scenario import make_scenario
+from service.tracking.output import TrackStatus
 from tests.integration.test_mavlink_uplink import (
     KEY,
     FakeClock,
@@ -46,140 +76,374 @@ from tests.integration.test_mavlink_uplink import (
     vehicle_port,
 )
 
+SEGMENT: dict[str, Any] = {"seed": 1, "start_range_m": 600.0, "end_range_m": 150.0}
+RATE_HZ = 10.0
+TRUTH_SHARE = 0.95
 
-class TruthRecordingCamera:
-    """Wraps the simulated camera; remembers each frame's true position by capture time."""
 
-    def __init__(self, inner: SimulatedCamera) -> None:
-        self.inner = inner
+class ClipCamera:
+    """A simulator clip (simulate_to_dir's folder) played as a live camera (a FrameSource).
+
+    Frames come at the clip's frame rate on `clock`; frames the consumer was too late for are
+    gone (skipped, counted in dropped_frames), as with a camera. t_capture_s is the frame's
+    scheduled exposure instant. truth_by_t: capture time (rounded to 1 us) -> (3,) true
+    wing-tip midpoint in the camera frame, metres.
+    """
+
+    def __init__(
+        self,
+        clip_dir: Path,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self.clip_dir = clip_dir
+        meta = json.loads((clip_dir / "scenario.json").read_text(encoding="utf-8"))
+        self.fps = float(meta["scenario"]["fps"])
+        self.wingspan_m = float(meta["scenario"]["wingspan_m"])
+        with (clip_dir / "truth.csv").open(encoding="utf-8") as fh:
+            self._truth = [
+                np.array([float(r["x_m"]), float(r["y_m"]), float(r["z_m"])])
+                for r in csv.DictReader(fh)
+            ]
+        self.intrinsics = load_camera(clip_dir / "camera.yaml")
+        self.station: Station = load_station(clip_dir / "station.yaml")
+        self._clock = clock
+        self._sleep = sleep
+        self._video: VideoFileSource | None = None
+        self._t0: float | None = None
+        self._next = 0  # index of the next clip frame
+        self.dropped_frames = 0
         self.truth_by_t: dict[float, np.ndarray[Any, Any]] = {}
 
     @property
     def size_wh(self) -> tuple[int, int]:
-        return self.inner.size_wh
+        return self.intrinsics.image_size_wh
 
     @property
     def nominal_fps(self) -> float:
-        return self.inner.nominal_fps
+        return self.fps
 
     @property
     def corrupt_frames(self) -> int:
-        return 0
+        return 0 if self._video is None else self._video.corrupt_frames
 
     def read(self) -> Frame | None:
-        f = self.inner.read()
-        truth = self.inner.last_truth
-        if f is not None and truth is not None:
-            self.truth_by_t[round(f.t_capture_s, 6)] = np.asarray(truth.pos_cam_m)
-        return f
+        video = self._video
+        if video is None:
+            raise RuntimeError("ClipCamera.read() outside its 'with' block")
+        now = self._clock()
+        if self._t0 is None:
+            self._t0 = now
+        due = math.floor((now - self._t0) * self.fps + 1e-9)
+        while self._next < due:  # the consumer was late: those frames are gone
+            if video.read() is None:
+                return None
+            self._next += 1
+            self.dropped_frames += 1
+        wait = self._t0 + self._next / self.fps - now
+        if wait > 0:
+            self._sleep(wait)
+        clip_frame = video.read()
+        if clip_frame is None or self._next >= len(self._truth):
+            return None
+        t_capture = self._t0 + self._next / self.fps
+        self.truth_by_t[round(t_capture, 6)] = self._truth[self._next]
+        frame = Frame(image=clip_frame.image, t_capture_s=t_capture, seq=self._next)
+        self._next += 1
+        return frame
 
     def __enter__(self) -> Self:
-        self.inner.__enter__()
+        self._video = VideoFileSource(self.clip_dir / "video.mp4")
+        self._t0 = None
+        self._next = 0
         return self
 
     def __exit__(
         self, a: type[BaseException] | None, b: BaseException | None, c: TracebackType | None
     ) -> None:
-        self.inner.__exit__(a, b, c)
+        if self._video is not None:
+            self._video.close()
+        self._video = None
 
 
-@dataclass(frozen=True)
-class StationResult:
-    messages: int
-    within_2sigma: int
-    all_signed: bool
-    rate_hz: float | None
-    horiz_err_p50_m: float | None
-    horiz_sigma_p50_m: float | None
-    gate_rejected: dict[str, int]
+def render_clip(out_dir: Path, **segment: Any) -> Path:
+    """The approach segment as an mp4v clip with truth (reused when already there)."""
+    seg = {**SEGMENT, **segment}
+    if not (out_dir / "video.mp4").is_file():
+        sc = make_scenario("approach", **seg)
+        simulate_to_dir(sc, out_dir)
+    return out_dir
+
+
+@dataclass
+class StationRun:
+    """What one run of the station produced, for the checks below.
+
+    received: (vehicle clock s, message) in arrival order; published: guidance by capture time
+    (rounded to 1 us) as the runtime published it; wall_minus_clock: UTC - station clock, s.
+    """
+
+    received: list[tuple[float, Any]]
+    bad: list[str]
+    published: dict[float, Guidance | None]
+    chain_valid: int
+    runtime_valid: int
     frames: int
+    dropped_frames: int
+    truth_by_t: dict[float, np.ndarray[Any, Any]]
+    station: Station
+    wall_minus_clock: float
+    status: Any
+    timing: dict[str, Any]
+    notes: dict[str, Any] = field(default_factory=dict)
+
+    def of_type(self, name: str) -> list[Any]:
+        return [m for _, m in self.received if m.get_type() == name]
+
+    def capture_s(self, m: Any) -> float:
+        """Station-clock capture time of a GPS_INPUT (time_usec is capture UTC, whole us),
+        as the key of the frame it came from (KeyError when no frame was captured then)."""
+        t = m.time_usec * 1e-6 - self.wall_minus_clock
+        key = min(self.truth_by_t, key=lambda k: abs(k - t))
+        if abs(key - t) > 1e-4:
+            raise KeyError(f"no frame captured at {t:.6f} s (nearest {key:.6f} s)")
+        return key
 
 
-def check_station_against_truth(
-    start_range_m: float = 600.0, end_range_m: float = 300.0, alert_limit_m: float | None = None
-) -> StationResult:
-    """alert_limit_m: the chain's integrity limit (default: the station settings' default)."""
+def run_station(
+    clip_dir: Path,
+    *,
+    realtime: bool = False,
+    profiles: tuple[Profile, ...] = ("gps_input",),
+    alert_limit_m: float | None = None,
+) -> StationRun:
+    """Camera -> Runtime -> Uplink -> UDP -> FakeVehicle until the clip ends.
+
+    realtime=False: one fake clock (only the camera's waits move it); True: the monotonic clock
+    (frames the worker is too slow for are dropped, latency is real).
+    """
     if alert_limit_m is None:
         alert_limit_m = ChainSettings().alert_limit_m
-    scenario = make_scenario("approach", start_range_m=start_range_m, end_range_m=end_range_m)
-    clock = FakeClock()
-    cam = TruthRecordingCamera(
-        SimulatedCamera(scenario, loop=False, clock=clock, sleep=clock.advance)
-    )
-    station = cam.inner.station
+    fake = FakeClock()
+    clock: Callable[[], float] = fake if not realtime else time.monotonic
+    sleep: Callable[[float], None] = fake.advance if not realtime else time.sleep
+    wall: Callable[[], float] = fake.wall if not realtime else time.time
+    cam = ClipCamera(clip_dir, clock=clock, sleep=sleep)
     vehicle = FakeVehicle(free_udp_port())
-    with tempfile.TemporaryDirectory() as d:
-        key_file = Path(d) / "k"
-        key_file.write_text(KEY.hex(), encoding="ascii")
-        cfg = MavlinkSettings(
-            urls=[f"udpout:127.0.0.1:{vehicle_port(vehicle)}"],
-            signing_key_file=key_file,
-            arm_on_valid=True,
-            profiles=["gps_input"],
-        )
-        wall_minus_clock = clock.wall() - clock()
-        with Uplink(cfg, station, clock=clock, wall_clock=clock.wall) as up:
-            rt = Runtime(
-                camera=cam.inner.intrinsics,
-                station=station,
-                chain=ChainConfig(wingspan_m=scenario.wingspan_m),
-                source=cam,
-                alert_limit_m=alert_limit_m,
-                uplink=up,
-                stop_at_end=True,
-                clock=clock,
-                clock_unix=clock.wall,
+    published: dict[float, Guidance | None] = {}
+    counts = {"chain_valid": 0, "runtime_valid": 0}
+    lock = threading.Lock()
+
+    def on_snapshot(s: Snapshot) -> None:
+        if s.camera_stalled or s.frame is None or s.out is None:
+            return
+        with lock:
+            published[round(s.frame.t_capture_s, 6)] = s.guidance
+            counts["chain_valid"] += bool(s.out.valid)
+            counts["runtime_valid"] += bool(s.guidance is not None and s.guidance.valid)
+
+    try:
+        with tempfile.TemporaryDirectory() as d:
+            key_file = Path(d) / "k"
+            key_file.write_text(KEY.hex(), encoding="ascii")
+            cfg = MavlinkSettings(
+                urls=[f"udpout:127.0.0.1:{vehicle_port(vehicle)}"],
+                signing_key_file=key_file,
+                arm_on_valid=True,
+                profiles=list(profiles),
+                rate_hz=RATE_HZ,
             )
-            rt.start()
-            next_hb = 0.0
-            real_deadline = time.monotonic() + 600.0
-            while rt.running and time.monotonic() < real_deadline:
-                if clock() >= next_hb:
-                    vehicle.heartbeat()
-                    next_hb = clock() + 1.0
+            wall_minus_clock = wall() - clock()
+            with Uplink(cfg, cam.station, clock=clock, wall_clock=wall) as up:
+                rt = Runtime(
+                    camera=cam.intrinsics,
+                    station=cam.station,
+                    chain=ChainConfig(wingspan_m=cam.wingspan_m),
+                    source=cam,
+                    alert_limit_m=alert_limit_m,
+                    uplink=up,
+                    stop_at_end=True,
+                    clock=clock,
+                    clock_unix=wall,
+                )
+                rt.subscribe(on_snapshot)
+                vehicle.heartbeat()  # the vehicle is there before the station starts
+                next_hb = clock() + 1.0
+                rt.start()
+                real_deadline = time.monotonic() + 900.0
+                while rt.running and time.monotonic() < real_deadline:
+                    if clock() >= next_hb:
+                        vehicle.heartbeat()
+                        next_hb += 1.0
+                    vehicle.drain(clock())
+                    time.sleep(0.002)
+                rt.stop()
+                time.sleep(0.05)
                 vehicle.drain(clock())
-                time.sleep(0.005)
-            rt.stop()
-            vehicle.drain(clock())
-            gate_rejected = up.status().gate_rejected
-            frames = int(rt.timing_stats()["frames"])
-    vehicle.close()
-    gps = vehicle.of_type("GPS_INPUT")
-    signed = all(m.get_type() != "BAD_DATA" and m.get_signed() for _, m in vehicle.received)
-    errs: list[tuple[float, float]] = []
-    within = 0
-    for m in gps:
-        t_cap = round(m.time_usec * 1e-6 - wall_minus_clock, 6)
-        near = min(cam.truth_by_t, key=lambda t: abs(t - t_cap))
-        lla = camera_to_geodetic(station, cam.truth_by_t[near])
+                status = up.status()
+                timing = rt.timing_stats()
+    finally:
+        vehicle.close()
+    return StationRun(
+        received=list(vehicle.received),
+        bad=list(vehicle.bad),
+        published=published,
+        chain_valid=counts["chain_valid"],
+        runtime_valid=counts["runtime_valid"],
+        frames=int(timing["frames"]),
+        dropped_frames=cam.dropped_frames,
+        truth_by_t=cam.truth_by_t,
+        station=cam.station,
+        wall_minus_clock=wall_minus_clock,
+        status=status,
+        timing=timing,
+    )
+
+
+def truth_errors(run: StationRun) -> list[tuple[float, float, float, float, bool]]:
+    """Per GPS_INPUT: (horizontal error, horiz_accuracy, vertical error, vert_accuracy,
+    within 2 sigma on both), errors in metres against the truth of the frame it came from."""
+    rows = []
+    for m in run.of_type("GPS_INPUT"):
+        lla = camera_to_geodetic(run.station, run.truth_by_t[run.capture_s(m)])
         dn = math.radians(m.lat * 1e-7 - lla[0]) * 6_371_000.0
         de = math.radians(m.lon * 1e-7 - lla[1]) * 6_371_000.0 * math.cos(math.radians(lla[0]))
         dh = math.hypot(dn, de)
-        dv = abs(m.alt - (lla[2] - station.geoid_separation_m))
-        errs.append((dh, m.horiz_accuracy))
-        within += dh <= 2 * m.horiz_accuracy and dv <= 2 * m.vert_accuracy
-    caps = [m.time_usec * 1e-6 for m in gps]
-    e = np.array(errs) if errs else None
-    return StationResult(
-        messages=len(gps),
-        within_2sigma=within,
-        all_signed=signed,
-        rate_hz=(len(caps) - 1) / (caps[-1] - caps[0]) if len(caps) > 1 else None,
-        horiz_err_p50_m=float(np.median(e[:, 0])) if e is not None else None,
-        horiz_sigma_p50_m=float(np.median(e[:, 1])) if e is not None else None,
-        gate_rejected=gate_rejected,
-        frames=frames,
-    )
+        dv = abs(m.alt - (lla[2] - run.station.geoid_separation_m))
+        ok = dh <= 2.0 * m.horiz_accuracy and dv <= 2.0 * m.vert_accuracy
+        rows.append((dh, float(m.horiz_accuracy), dv, float(m.vert_accuracy), ok))
+    return rows
+
+
+def rate_hz(times_s: list[float]) -> float:
+    return (len(times_s) - 1) / (times_s[-1] - times_s[0]) if len(times_s) > 1 else 0.0
+
+
+def gps_runs(run: StationRun) -> list[list[float]]:
+    """GPS_INPUT capture times split into the runs between send pauses (> 0.5 s apart)."""
+    caps = sorted(run.capture_s(m) for m in run.of_type("GPS_INPUT"))
+    runs: list[list[float]] = []
+    for t in caps:
+        if runs and t - runs[-1][-1] <= 0.5:
+            runs[-1].append(t)
+        else:
+            runs.append([t])
+    return runs
+
+
+def summary(run: StationRun) -> dict[str, Any]:
+    errs = truth_errors(run)
+    gps = run.of_type("GPS_INPUT")
+    hb_t = [t for t, m in run.received if m.get_type() == "HEARTBEAT"]
+    lat = run.status.latency
+    return {
+        "frames": run.frames,
+        "dropped_frames": run.dropped_frames,
+        "chain_valid_frames": run.chain_valid,
+        "runtime_valid_frames": run.runtime_valid,
+        "gps_input": len(gps),
+        "within_2sigma": sum(e[4] for e in errs),
+        "share_within_2sigma": (sum(e[4] for e in errs) / len(errs)) if errs else None,
+        "horiz_err_p50_m": float(np.median([e[0] for e in errs])) if errs else None,
+        "horiz_acc_p50_m": float(np.median([e[1] for e in errs])) if errs else None,
+        "all_signed": all(m.get_type() != "BAD_DATA" and m.get_signed() for _, m in run.received),
+        "gps_rate_hz_per_run": [round(rate_hz(r), 3) for r in gps_runs(run) if len(r) > 1],
+        "heartbeat_rate_hz": round(rate_hz(hb_t), 3),
+        "gate_rejected": run.status.gate_rejected,
+        "latency_ms": {"p50": lat.p50_ms, "p99": lat.p99_ms, "max": lat.max_ms, "n": lat.count},
+    }
+
+
+# ------------------------------------------------------------------------------ the tests
+
+
+@pytest.fixture(scope="module")
+def station_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[StationRun]:
+    clip = render_clip(tmp_path_factory.mktemp("station_clip"))
+    yield run_station(clip)
+
+
+@pytest.mark.slow
+def test_every_message_decodes_and_is_signed(station_run: StationRun) -> None:
+    rx = [m for _, m in station_run.received]
+    assert rx, "the vehicle received nothing"
+    assert not station_run.bad, station_run.bad
+    assert all(m.get_type() != "BAD_DATA" for m in rx)
+    assert all(m.get_signed() for m in rx)
+    assert {m.get_type() for m in rx} == {"HEARTBEAT", "GPS_INPUT"}
+
+
+@pytest.mark.slow
+def test_gps_input_and_heartbeat_at_their_rates(station_run: StationRun) -> None:
+    runs = [r for r in gps_runs(station_run) if len(r) > 1]
+    assert runs and sum(len(r) for r in runs) >= 50, runs  # >= 5 s of guidance
+    for r in runs:
+        if r[-1] - r[0] >= 1.0:
+            assert rate_hz(r) == pytest.approx(RATE_HZ, rel=0.10)
+    hb = [t for t, m in station_run.received if m.get_type() == "HEARTBEAT"]
+    assert rate_hz(hb) == pytest.approx(1.0, rel=0.10)
+
+
+@pytest.mark.slow
+def test_gps_input_is_the_published_valid_guidance_after_the_holdoff(
+    station_run: StationRun,
+) -> None:
+    gps = station_run.of_type("GPS_INPUT")
+    assert gps
+    for m in gps:
+        g = station_run.published[station_run.capture_s(m)]
+        assert g is not None and g.valid and g.status == TrackStatus.CONFIRMED
+        assert m.fix_type == 3
+        assert (m.lat, m.lon) == (round(g.lat_deg * 1e7), round(g.lon_deg * 1e7))
+        assert m.alt == pytest.approx(g.alt_msl_m, abs=1e-3)
+        assert m.horiz_accuracy == pytest.approx(g.sigma_h_m, rel=1e-6)
+    # guidance starts only after 2 s of continuously good track: every frame the runtime
+    # published in the 2 s before the first send was valid and confirmed
+    first = min(station_run.capture_s(m) for m in gps)
+    window = [g for t, g in station_run.published.items() if first - 2.0 - 1e-6 <= t <= first]
+    assert len(window) >= 60  # 2 s at 30 fps, no frame lost
+    assert all(g is not None and g.valid and g.status == TrackStatus.CONFIRMED for g in window)
+
+
+@pytest.mark.slow
+def pending_test_gps_input_within_its_claimed_2sigma_of_truth(station_run: StationRun) -> None:
+    """Issue 7's truth criterion (not collected: the chain's covariance fails it, see the
+    module docstring and `python -m tests.integration.test_mavlink_station`)."""
+    errs = truth_errors(station_run)
+    assert len(errs) >= 50
+    assert sum(e[4] for e in errs) >= TRUTH_SHARE * len(errs)
+
+
+def dump_messages(run: StationRun, per_type: int = 1) -> dict[str, list[dict[str, Any]]]:
+    """The first `per_type` messages of each type as the vehicle decoded them (fields)."""
+    out: dict[str, list[dict[str, Any]]] = {}
+    for _, m in run.received:
+        lst = out.setdefault(m.get_type(), [])
+        if len(lst) < per_type:
+            d = m.to_dict()
+            d["_signed"] = bool(m.get_signed())
+            lst.append(d)
+    return out
 
 
 def main(argv: list[str]) -> int:
-    start = float(argv[0]) if argv else 600.0
-    end = float(argv[1]) if len(argv) > 1 else 300.0
-    limit = float(argv[2]) if len(argv) > 2 else None
-    r = check_station_against_truth(start, end, limit)
-    print(r)
-    ok = r.messages > 0 and r.all_signed and r.within_2sigma >= 0.95 * r.messages
-    print("PASS" if ok else "FAIL")
+    """python -m tests.integration.test_mavlink_station [CLIP_DIR] [--realtime]"""
+    realtime = "--realtime" in argv
+    args = [a for a in argv if not a.startswith("--")]
+    work = Path(args[0]) if args else Path(tempfile.mkdtemp(prefix="station_clip_"))
+    clip = render_clip(work)
+    run = run_station(clip, realtime=realtime)
+    s = summary(run)
+    print(json.dumps(s, indent=2, default=str))
+    print(json.dumps(dump_messages(run), indent=2, default=str))
+    ok = (
+        s["gps_input"] >= 50
+        and s["all_signed"]
+        and s["share_within_2sigma"] is not None
+        and s["share_within_2sigma"] >= TRUTH_SHARE
+    )
+    print("truth criterion (>= 95 % within 2 sigma):", "PASS" if ok else "FAIL")
     return 0 if ok else 1
 
 
