@@ -1,6 +1,7 @@
 """Station latency and CPU at 30 fps, 720p: capture -> /ws/track message, and serve's CPU.
 
     .venv/bin/python bench/bench_station_latency.py [--seconds 30] [--frames 300]
+    .venv/bin/python bench/bench_station_latency.py --uplink [--keep DIR] [--dump FILE]
 
 Renders a 720p approach with the simulator (`runway-tracker simulate approach`), serves it as a
 live 30 fps camera (`runway-tracker serve --source video.mp4 ...`: the file played in real time,
@@ -10,6 +11,15 @@ looping), connects a websocket client to /ws/track and prints:
 - frames processed per second by the station (from /api/health) vs the 30 fps offered;
 - CPU used by the serve process (utime + stime from /proc/PID/stat) in % of one core;
 - the station's own per-frame timings (lag, step, total) from /api/health.
+
+--uplink: instead, the MAVLink figures of issue 7 in real time. The test's station
+(tests/integration/test_mavlink_station.py: the simulator's 30 fps mp4v approach, seed 1,
+600 -> 150 m, played as a live camera on the monotonic clock, late frames dropped) runs the
+Runtime worker with all five uplink profiles at 10 Hz to a fake vehicle on a real UDP socket,
+and prints: GPS_INPUT capture -> send latency p50 / p99 / max (the uplink's own measurement,
+clock read just before sendto), the rate of every message type at the vehicle (per run of
+guidance), the gate's rejections, and the first message of each type with its fields
+(--dump FILE writes them as JSON).
 """
 
 from __future__ import annotations
@@ -30,7 +40,15 @@ import numpy as np
 import websockets
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from service.guidance.settings import PROFILES
 from tests.e2e.station_server import free_port, wait_until
+from tests.integration.test_mavlink_station import (
+    dump_messages,
+    render_clip,
+    run_station,
+    summary,
+    type_rates_hz,
+)
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
@@ -54,12 +72,50 @@ async def collect(url: str, seconds: float) -> list[float]:
     return lat
 
 
+def uplink_figures(clip_keep: Path | None, dump: Path | None) -> int:
+    clip = render_clip(clip_keep or Path(tempfile.mkdtemp(prefix="bench_uplink_")))
+    run = run_station(clip, realtime=True, profiles=PROFILES)
+    s = summary(run)
+    print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
+    print(
+        f"frames processed {s['frames']} of {s['frames'] + s['dropped_frames']} "
+        f"(dropped {s['dropped_frames']}); chain-valid {s['chain_valid_frames']}, "
+        f"runtime-valid {s['runtime_valid_frames']}"
+    )
+    lat = s["latency_ms"]
+    if lat["n"]:
+        print(
+            f"capture -> send latency over {lat['n']} sends: p50 {lat['p50']:.1f} ms, "
+            f"p99 {lat['p99']:.1f} ms, max {lat['max']:.1f} ms"
+        )
+    for k in ("lag_ms", "step_ms", "uplink_ms", "total_ms"):
+        t = run.timing[k]
+        if t["p50"] is not None:
+            print(f"  worker {k:9s} p50 {t['p50']:.1f}  p99 {t['p99']:.1f}  max {t['max']:.1f}")
+    for name, (n, rates) in sorted(type_rates_hz(run).items()):
+        print(f"  {name:24s} {n:4d} received, rate per run {rates} Hz")
+    print(f"all signed: {s['all_signed']}; gate rejections: {s['gate_rejected']}")
+    print(f"GPS_INPUT within 2 sigma of truth: {s['within_2sigma']} / {s['gps_input']}")
+    msgs = dump_messages(run)
+    text = json.dumps(msgs, indent=2, default=str)
+    if dump is not None:
+        dump.write_text(text + "\n", encoding="utf-8")
+        print(f"first message of each type written to {dump}")
+    else:
+        print(text)
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--keep", type=Path, help="reuse/keep the rendered clip in this folder")
+    ap.add_argument("--uplink", action="store_true", help="MAVLink uplink figures instead")
+    ap.add_argument("--dump", type=Path, help="with --uplink: write the messages here (JSON)")
     args = ap.parse_args()
+    if args.uplink:
+        return uplink_figures(args.keep, args.dump)
     tmp = Path(tempfile.mkdtemp(prefix="bench_station_"))
     clip_dir = args.keep or tmp / "clip"
     if not (clip_dir / "video.mp4").is_file():

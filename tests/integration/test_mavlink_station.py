@@ -332,6 +332,25 @@ def gps_runs(run: StationRun) -> list[list[float]]:
     return runs
 
 
+def type_rates_hz(run: StationRun) -> dict[str, tuple[int, list[float]]]:
+    """Per message type: (count, rate at the vehicle in Hz over each run of at least 1 s
+    between pauses > 0.5 s), from the vehicle's receive times."""
+    by_type: dict[str, list[float]] = {}
+    for t, m in run.received:
+        by_type.setdefault(m.get_type(), []).append(t)
+    out: dict[str, tuple[int, list[float]]] = {}
+    for name, ts in by_type.items():
+        gap = 1.5 if name == "HEARTBEAT" else 0.5
+        runs: list[list[float]] = []
+        for t in ts:
+            if runs and t - runs[-1][-1] <= gap:
+                runs[-1].append(t)
+            else:
+                runs.append([t])
+        out[name] = (len(ts), [round(rate_hz(r), 2) for r in runs if r[-1] - r[0] >= 1.0])
+    return out
+
+
 def summary(run: StationRun) -> dict[str, Any]:
     errs = truth_errors(run)
     gps = run.of_type("GPS_INPUT")
