@@ -1,7 +1,7 @@
 """Station latency and CPU at 30 fps, 720p: capture -> /ws/track message, and serve's CPU.
 
     .venv/bin/python bench/bench_station_latency.py [--seconds 30] [--frames 300]
-    .venv/bin/python bench/bench_station_latency.py --uplink [--keep DIR] [--dump FILE]
+    .venv/bin/python bench/bench_station_latency.py --uplink [--dump FILE]
 
 Renders a 720p approach with the simulator (`runway-tracker simulate approach`), serves it as a
 live 30 fps camera (`runway-tracker serve --source video.mp4 ...`: the file played in real time,
@@ -12,13 +12,14 @@ looping), connects a websocket client to /ws/track and prints:
 - CPU used by the serve process (utime + stime from /proc/PID/stat) in % of one core;
 - the station's own per-frame timings (lag, step, total) from /api/health.
 
---uplink: instead, the MAVLink figures of issue 7 in real time. The test's station
-(tests/integration/test_mavlink_station.py: the simulator's 30 fps mp4v approach, seed 1,
-600 -> 150 m, played as a live camera on the monotonic clock, late frames dropped) runs the
-Runtime worker with all five uplink profiles at 10 Hz to a fake vehicle on a real UDP socket,
-and prints: GPS_INPUT capture -> send latency p50 / p99 / max (the uplink's own measurement,
-clock read just before sendto), the rate of every message type at the vehicle (per run of
-guidance), the gate's rejections, and the first message of each type with its fields
+--uplink: instead, the MAVLink figures of issue 7 in real time. The station of
+tests/integration/test_mavlink_station.py (the live simulated camera, approach seed 1,
+600 -> 150 m at 30 fps, on the monotonic clock: frames the worker is late for are dropped)
+runs the Runtime worker with all five uplink profiles at 10 Hz to a fake vehicle on a real
+UDP socket, and prints: capture -> send latency p50 / p99 / max over the guidance sends (the
+uplink's own measurement, clock read just before sendto), the worker's timings, the rate of
+every message type at the vehicle (per run of guidance), the gate's rejections, the share of
+GPS_INPUT within 2 sigma of truth, and the first message of each type with its fields
 (--dump FILE writes them as JSON).
 """
 
@@ -44,7 +45,6 @@ from service.guidance.settings import PROFILES
 from tests.e2e.station_server import free_port, wait_until
 from tests.integration.test_mavlink_station import (
     dump_messages,
-    render_clip,
     run_station,
     summary,
     type_rates_hz,
@@ -72,9 +72,8 @@ async def collect(url: str, seconds: float) -> list[float]:
     return lat
 
 
-def uplink_figures(clip_keep: Path | None, dump: Path | None) -> int:
-    clip = render_clip(clip_keep or Path(tempfile.mkdtemp(prefix="bench_uplink_")))
-    run = run_station(clip, realtime=True, profiles=PROFILES)
+def uplink_figures(dump: Path | None) -> int:
+    run = run_station(realtime=True, profiles=PROFILES)
     s = summary(run)
     print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
     print(
@@ -115,7 +114,7 @@ def main() -> int:
     ap.add_argument("--dump", type=Path, help="with --uplink: write the messages here (JSON)")
     args = ap.parse_args()
     if args.uplink:
-        return uplink_figures(args.keep, args.dump)
+        return uplink_figures(args.dump)
     tmp = Path(tempfile.mkdtemp(prefix="bench_station_"))
     clip_dir = args.keep or tmp / "clip"
     if not (clip_dir / "video.mp4").is_file():

@@ -2,44 +2,43 @@
 vehicle over a real UDP socket; the vehicle checks every message against the simulator's
 truth for the frame it came from (issue 7).
 
-Camera: the simulator's approach rendered to an mp4v clip (`simulate_to_dir`, the data path
-of the quality baseline and of `serve --source video.mp4`) and played as a live camera at
-its 30 fps on an injected clock (`ClipCamera`). Not the live `SimulatedCamera` (JPEG q90):
-on its frames the chain finds no valid track at all (measured 2026-12-13 at f348dcf,
-`ChainConfig` defaults: 0 valid of 301 frames at 600 -> 300 m, 0/201 at 300 -> 100 m, 0/301
-at 450 -> 150 m; also 0/217 with raw frames on the quality baseline's scenario, where the
-mp4v clip gives 141/217). There the robust noise of the difference image is ~2.1 grey levels
-(the mp4v encoder leaves ~0.35), the thin wings drown and only the fuselage blob is found
-(30 px of a 45 px span at 680 m), or the track locks on a ~22 px feature 1300 m away.
-
-Segment: approach seed 1, 600 -> 150 m (451 frames, 15 s). With seed 0 the chain holds no
-valid track on any segment tried (800 -> 250 m, 800 -> 150 m at 10 and 30 fps: 0-3 valid
-frames); with seed 1 it confirms at ~510 m and holds from ~395 m. Starting at 600 m rather
-than 800 m keeps the test near 50 s on this machine.
+Camera: the live `SimulatedCamera` (JPEG q90 round trip, 30 fps) on the approach with seed 1,
+600 -> 150 m (451 frames, 15 s). Why this segment, measured on 2026-12-13 at f348dcf:
+- With the default seed 0 the chain holds no valid track on any segment tried (0 of 301
+  frames at 600 -> 300 m, 0/201 at 300 -> 100 m, 0/301 at 450 -> 150 m; 3/551 on an mp4v
+  clip at 800 -> 250 m): it confirms a ~22 px feature ~1300 m away (PL 180-220 m, so never
+  valid) and loses the aircraft (true span 51-103 px) in between. That, not the runtime or
+  the uplink, is why the first version of this test sent nothing (the gate said
+  "disarmed" 302 times: no good guidance ever arrived to arm it).
+- With seed 1 the chain is valid on 323 of 451 frames, continuously from 443 m to 153 m;
+  the runtime keeps 291 of them: it only adds the station's fixed 40 m alert limit
+  (ChainSettings.alert_limit_m) to the chain's own 10 m + 10 % of range, which removes
+  the far frames whose protection level lies between the two. Nothing is stale: on the fake
+  clock every send is 0 ms after its capture (server.stale_after_s only affects the API).
+- The run must reach ~150 m so that after the 2 s hold-off there are >= 5 s of guidance:
+  the 600 -> 300 m segment ends ~80 m after the hold-off.
+Aside, for whoever works on the chain: on an mp4v clip of this same approach the chain is
+valid from ~395 m but its covariance is overconfident (19 of 53 GPS_INPUT within 2 sigma:
+range biased +0.55 % median vs a claimed ~0.28 %, the mp4v frames' difference noise being
+~0.35 grey levels against ~2.1 on the camera's).
 
 What is checked, each in its own test on one shared run:
 - every message the vehicle receives decodes and is signed with the shared key;
-- GPS_INPUT at the configured 10 Hz (+-10 %), HEARTBEAT at 1 Hz, both from capture/receive
-  times on the injected clock;
-- every GPS_INPUT carries exactly the guidance the runtime published for that capture, and
-  only valid, confirmed guidance after the 2 s hold-off;
-- the truth criterion: the GPS_INPUT position agrees with the simulated truth within twice
-  the accuracy the message claims (horizontal and vertical) in >= 95 % of the messages.
-
-The truth criterion FAILS on this chain, and it is the chain's covariance, not the station:
-the range errors of the confirmed track are 2-4x its own sigma at 300-400 m (e.g. +5.1 m
-against sigma 1.15 m at 332 m; the wingspan fixes themselves are biased by the same ~1.5 %,
-so the filter cannot average it out). `python -m tests.integration.test_mavlink_station`
-prints the share; its test is therefore not collected yet (`pending_test_...`), the rest is.
+- GPS_INPUT at the configured 10 Hz (+-10 %) and HEARTBEAT at 1 Hz;
+- every GPS_INPUT carries exactly the guidance the runtime published for that capture, only
+  valid and confirmed, and only after 2 s of continuously good track (the hold-off);
+- the GPS_INPUT position agrees with the simulated truth within twice the accuracy the
+  message claims (horizontal and vertical) in >= 95 % of the messages.
 
 Time is a fake clock shared by camera, runtime and uplink, so the result does not depend on
-this machine's speed (the track filter sees exact 30 fps timestamps). For capture-to-send
-latency in real time see bench/bench_station_latency.py --uplink.
+this machine's speed (the track filter sees exact 30 fps timestamps). Figures, and the same
+run in real time with capture-to-send latency:
+    .venv/bin/python -m tests.integration.test_mavlink_station [--realtime]
+    .venv/bin/python bench/bench_station_latency.py --uplink
 """
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import sys
@@ -47,7 +46,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
@@ -55,17 +54,15 @@ from typing import Any, Self
 import numpy as np
 import pytest
 
-from calibration.camera_file import load_camera
-from calibration.station import Station, camera_to_geodetic, load_station
+from calibration.station import Station, camera_to_geodetic
 from service.adapters.mavlink_link import Uplink
-from service.adapters.sources import VideoFileSource
 from service.frame import Frame
 from service.guidance.compute import Guidance
 from service.guidance.settings import MavlinkSettings, Profile
 from service.pipeline import ChainConfig
 from service.runtime import Runtime, Snapshot
 from service.settings import ChainSettings
-from service.sim.output import simulate_to_dir
+from service.sim.live import SimulatedCamera
 from service.sim.scenario import make_scenario
 from service.tracking.output import TrackStatus
 from tests.integration.test_mavlink_uplink import (
@@ -81,99 +78,44 @@ RATE_HZ = 10.0
 TRUTH_SHARE = 0.95
 
 
-class ClipCamera:
-    """A simulator clip (simulate_to_dir's folder) played as a live camera (a FrameSource).
+class TruthRecordingCamera:
+    """The live simulated camera (a FrameSource), remembering each frame's truth.
 
-    Frames come at the clip's frame rate on `clock`; frames the consumer was too late for are
-    gone (skipped, counted in dropped_frames), as with a camera. t_capture_s is the frame's
-    scheduled exposure instant. truth_by_t: capture time (rounded to 1 us) -> (3,) true
-    wing-tip midpoint in the camera frame, metres.
+    truth_by_t: capture time (rounded to 1 us) -> (3,) true wing-tip midpoint in the camera
+    frame, metres.
     """
 
-    def __init__(
-        self,
-        clip_dir: Path,
-        *,
-        clock: Callable[[], float] = time.monotonic,
-        sleep: Callable[[float], None] = time.sleep,
-    ) -> None:
-        self.clip_dir = clip_dir
-        meta = json.loads((clip_dir / "scenario.json").read_text(encoding="utf-8"))
-        self.fps = float(meta["scenario"]["fps"])
-        self.wingspan_m = float(meta["scenario"]["wingspan_m"])
-        with (clip_dir / "truth.csv").open(encoding="utf-8") as fh:
-            self._truth = [
-                np.array([float(r["x_m"]), float(r["y_m"]), float(r["z_m"])])
-                for r in csv.DictReader(fh)
-            ]
-        self.intrinsics = load_camera(clip_dir / "camera.yaml")
-        self.station: Station = load_station(clip_dir / "station.yaml")
-        self._clock = clock
-        self._sleep = sleep
-        self._video: VideoFileSource | None = None
-        self._t0: float | None = None
-        self._next = 0  # index of the next clip frame
-        self.dropped_frames = 0
+    def __init__(self, inner: SimulatedCamera) -> None:
+        self.inner = inner
         self.truth_by_t: dict[float, np.ndarray[Any, Any]] = {}
 
     @property
     def size_wh(self) -> tuple[int, int]:
-        return self.intrinsics.image_size_wh
+        return self.inner.size_wh
 
     @property
     def nominal_fps(self) -> float:
-        return self.fps
+        return self.inner.nominal_fps
 
     @property
     def corrupt_frames(self) -> int:
-        return 0 if self._video is None else self._video.corrupt_frames
+        return 0
 
     def read(self) -> Frame | None:
-        video = self._video
-        if video is None:
-            raise RuntimeError("ClipCamera.read() outside its 'with' block")
-        now = self._clock()
-        if self._t0 is None:
-            self._t0 = now
-        due = math.floor((now - self._t0) * self.fps + 1e-9)
-        while self._next < due:  # the consumer was late: those frames are gone
-            if video.read() is None:
-                return None
-            self._next += 1
-            self.dropped_frames += 1
-        wait = self._t0 + self._next / self.fps - now
-        if wait > 0:
-            self._sleep(wait)
-        clip_frame = video.read()
-        if clip_frame is None or self._next >= len(self._truth):
-            return None
-        t_capture = self._t0 + self._next / self.fps
-        self.truth_by_t[round(t_capture, 6)] = self._truth[self._next]
-        frame = Frame(image=clip_frame.image, t_capture_s=t_capture, seq=self._next)
-        self._next += 1
-        return frame
+        f = self.inner.read()
+        truth = self.inner.last_truth
+        if f is not None and truth is not None:
+            self.truth_by_t[round(f.t_capture_s, 6)] = np.asarray(truth.pos_cam_m)
+        return f
 
     def __enter__(self) -> Self:
-        self._video = VideoFileSource(self.clip_dir / "video.mp4")
-        self._t0 = None
-        self._next = 0
+        self.inner.__enter__()
         return self
 
     def __exit__(
         self, a: type[BaseException] | None, b: BaseException | None, c: TracebackType | None
     ) -> None:
-        if self._video is not None:
-            self._video.close()
-        self._video = None
-
-
-def render_clip(out_dir: Path, **segment: Any) -> Path:
-    """The approach segment as an mp4v clip with truth (reused when already there)."""
-    seg = {**SEGMENT, **segment}
-    if not (out_dir / "video.mp4").is_file():
-        sc = make_scenario("approach", **seg)
-        simulate_to_dir(sc, out_dir)
-    return out_dir
+        self.inner.__exit__(a, b, c)
 
 
 @dataclass
@@ -196,7 +138,6 @@ class StationRun:
     wall_minus_clock: float
     status: Any
     timing: dict[str, Any]
-    notes: dict[str, Any] = field(default_factory=dict)
 
     def of_type(self, name: str) -> list[Any]:
         return [m for _, m in self.received if m.get_type() == name]
@@ -212,7 +153,6 @@ class StationRun:
 
 
 def run_station(
-    clip_dir: Path,
     *,
     realtime: bool = False,
     profiles: tuple[Profile, ...] = ("gps_input",),
@@ -220,8 +160,9 @@ def run_station(
 ) -> StationRun:
     """Camera -> Runtime -> Uplink -> UDP -> FakeVehicle until the clip ends.
 
-    realtime=False: one fake clock (only the camera's waits move it); True: the monotonic clock
-    (frames the worker is too slow for are dropped, latency is real).
+    The live simulated camera on SEGMENT. realtime=False: one fake clock (only the camera's
+    waits move it); True: the monotonic clock (frames the worker is too slow for are dropped,
+    latency is real).
     """
     if alert_limit_m is None:
         alert_limit_m = ChainSettings().alert_limit_m
@@ -229,7 +170,9 @@ def run_station(
     clock: Callable[[], float] = fake if not realtime else time.monotonic
     sleep: Callable[[float], None] = fake.advance if not realtime else time.sleep
     wall: Callable[[], float] = fake.wall if not realtime else time.time
-    cam = ClipCamera(clip_dir, clock=clock, sleep=sleep)
+    scenario = make_scenario("approach", **SEGMENT)
+    cam = TruthRecordingCamera(SimulatedCamera(scenario, loop=False, clock=clock, sleep=sleep))
+    station = cam.inner.station
     vehicle = FakeVehicle(free_udp_port())
     published: dict[float, Guidance | None] = {}
     counts = {"chain_valid": 0, "runtime_valid": 0}
@@ -255,11 +198,11 @@ def run_station(
                 rate_hz=RATE_HZ,
             )
             wall_minus_clock = wall() - clock()
-            with Uplink(cfg, cam.station, clock=clock, wall_clock=wall) as up:
+            with Uplink(cfg, station, clock=clock, wall_clock=wall) as up:
                 rt = Runtime(
-                    camera=cam.intrinsics,
-                    station=cam.station,
-                    chain=ChainConfig(wingspan_m=cam.wingspan_m),
+                    camera=cam.inner.intrinsics,
+                    station=station,
+                    chain=ChainConfig(wingspan_m=scenario.wingspan_m),
                     source=cam,
                     alert_limit_m=alert_limit_m,
                     uplink=up,
@@ -292,9 +235,9 @@ def run_station(
         chain_valid=counts["chain_valid"],
         runtime_valid=counts["runtime_valid"],
         frames=int(timing["frames"]),
-        dropped_frames=cam.dropped_frames,
+        dropped_frames=cam.inner.dropped_frames,
         truth_by_t=cam.truth_by_t,
-        station=cam.station,
+        station=station,
         wall_minus_clock=wall_minus_clock,
         status=status,
         timing=timing,
@@ -378,9 +321,8 @@ def summary(run: StationRun) -> dict[str, Any]:
 
 
 @pytest.fixture(scope="module")
-def station_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[StationRun]:
-    clip = render_clip(tmp_path_factory.mktemp("station_clip"))
-    yield run_station(clip)
+def station_run() -> Iterator[StationRun]:
+    yield run_station()
 
 
 @pytest.mark.slow
@@ -426,12 +368,11 @@ def test_gps_input_is_the_published_valid_guidance_after_the_holdoff(
 
 
 @pytest.mark.slow
-def pending_test_gps_input_within_its_claimed_2sigma_of_truth(station_run: StationRun) -> None:
-    """Issue 7's truth criterion (not collected: the chain's covariance fails it, see the
-    module docstring and `python -m tests.integration.test_mavlink_station`)."""
+def test_gps_input_within_its_claimed_2sigma_of_truth(station_run: StationRun) -> None:
     errs = truth_errors(station_run)
     assert len(errs) >= 50
-    assert sum(e[4] for e in errs) >= TRUTH_SHARE * len(errs)
+    within = sum(e[4] for e in errs)
+    assert within >= TRUTH_SHARE * len(errs), f"{within} of {len(errs)} within 2 sigma"
 
 
 def dump_messages(run: StationRun, per_type: int = 1) -> dict[str, list[dict[str, Any]]]:
@@ -447,12 +388,8 @@ def dump_messages(run: StationRun, per_type: int = 1) -> dict[str, list[dict[str
 
 
 def main(argv: list[str]) -> int:
-    """python -m tests.integration.test_mavlink_station [CLIP_DIR] [--realtime]"""
-    realtime = "--realtime" in argv
-    args = [a for a in argv if not a.startswith("--")]
-    work = Path(args[0]) if args else Path(tempfile.mkdtemp(prefix="station_clip_"))
-    clip = render_clip(work)
-    run = run_station(clip, realtime=realtime)
+    """python -m tests.integration.test_mavlink_station [--realtime]"""
+    run = run_station(realtime="--realtime" in argv)
     s = summary(run)
     print(json.dumps(s, indent=2, default=str))
     print(json.dumps(dump_messages(run), indent=2, default=str))
