@@ -1,7 +1,7 @@
 """Station latency and CPU at 30 fps, 720p: capture -> /ws/track message, and serve's CPU.
 
     .venv/bin/python bench/bench_station_latency.py [--seconds 30] [--frames 300]
-    .venv/bin/python bench/bench_station_latency.py --uplink [--dump FILE]
+    .venv/bin/python bench/bench_station_latency.py --uplink [--live-source] [--dump FILE]
 
 Renders a 720p approach with the simulator (`runway-tracker simulate approach`), serves it as a
 live 30 fps camera (`runway-tracker serve --source video.mp4 ...`: the file played in real time,
@@ -19,7 +19,7 @@ runs the Runtime worker with all five uplink profiles at 10 Hz to a fake vehicle
 UDP socket, and prints: capture -> send latency p50 / p99 / max over the guidance sends (the
 uplink's own measurement, clock read just before sendto), the worker's timings, the rate of
 every message type at the vehicle (per run of guidance), the gate's rejections, the share of
-GPS_INPUT within 2 sigma of truth, and the first message of each type with its fields
+GPS_INPUT within 2 sigma of truth, and the mid-run message of each type with its fields
 (--dump FILE writes them as JSON).
 """
 
@@ -72,8 +72,8 @@ async def collect(url: str, seconds: float) -> list[float]:
     return lat
 
 
-def uplink_figures(dump: Path | None) -> int:
-    run = run_station(realtime=True, profiles=PROFILES)
+def uplink_figures(dump: Path | None, live_source: bool) -> int:
+    run = run_station(realtime=True, profiles=PROFILES, live_source=live_source)
     s = summary(run)
     print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
     print(
@@ -94,12 +94,13 @@ def uplink_figures(dump: Path | None) -> int:
     for name, (n, rates) in sorted(type_rates_hz(run).items()):
         print(f"  {name:24s} {n:4d} received, rate per run {rates} Hz")
     print(f"all signed: {s['all_signed']}; gate rejections: {s['gate_rejected']}")
-    print(f"GPS_INPUT within 2 sigma of truth: {s['within_2sigma']} / {s['gps_input']}")
+    if s["share_within_2sigma"] is not None:
+        print(f"GPS_INPUT within 2 sigma of truth: {s['within_2sigma']} / {s['truth_compared']}")
     msgs = dump_messages(run)
     text = json.dumps(msgs, indent=2, default=str)
     if dump is not None:
         dump.write_text(text + "\n", encoding="utf-8")
-        print(f"first message of each type written to {dump}")
+        print(f"mid-run message of each type written to {dump}")
     else:
         print(text)
     return 0
@@ -112,9 +113,15 @@ def main() -> int:
     ap.add_argument("--keep", type=Path, help="reuse/keep the rendered clip in this folder")
     ap.add_argument("--uplink", action="store_true", help="MAVLink uplink figures instead")
     ap.add_argument("--dump", type=Path, help="with --uplink: write the messages here (JSON)")
+    ap.add_argument(
+        "--live-source",
+        action="store_true",
+        help="with --uplink: the camera behind serve's LiveSource capture thread (stamps at "
+        "arrival, after rendering: no truth comparison)",
+    )
     args = ap.parse_args()
     if args.uplink:
-        return uplink_figures(args.dump)
+        return uplink_figures(args.dump, args.live_source)
     tmp = Path(tempfile.mkdtemp(prefix="bench_station_"))
     clip_dir = args.keep or tmp / "clip"
     if not (clip_dir / "video.mp4").is_file():

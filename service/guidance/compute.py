@@ -53,7 +53,8 @@ class Guidance:
     vel_ned_mps: (3,) north/east/down at the aircraft. cov_ned_m2: (3, 3) position covariance in
     NED (m^2). sigma_h_m: horizontal 1-sigma (DRMS, sqrt(var_n + var_e)); sigma_v_m: vertical
     1-sigma; sigma_range_m: 1-sigma along the camera's line of sight. sigma_speed_mps: 1-sigma of
-    the horizontal velocity when the track provides a velocity covariance, else None.
+    the horizontal velocity when the track provides a velocity covariance, else None;
+    cov_vel_ned_m2ps2: (3, 3) that velocity covariance in NED ((m/s)^2), else None.
     valid: the track's own validity AND every number finite.
     """
 
@@ -83,6 +84,7 @@ class Guidance:
     groundspeed_mps: float
     course_deg: float
     time_to_threshold_s: float | None
+    cov_vel_ned_m2ps2: FloatArray | None = None  # (3, 3)
 
     def numbers_finite(self) -> bool:
         """True when every position, velocity and accuracy number is finite."""
@@ -108,6 +110,9 @@ class Guidance:
             and np.all(np.isfinite(self.cov_ned_m2))
             and all(math.isfinite(s) for s in scalars)
             and (self.sigma_speed_mps is None or math.isfinite(self.sigma_speed_mps))
+            and (
+                self.cov_vel_ned_m2ps2 is None or bool(np.all(np.isfinite(self.cov_vel_ned_m2ps2)))
+            )
             and (self.protection_level_m is None or math.isfinite(self.protection_level_m))
         )
 
@@ -181,6 +186,7 @@ def guidance_from_track(out: TrackOutput, station: Station) -> Guidance | None:
     sigma_range = _sqrt_nonneg(float(los @ cov_cam @ los))
 
     sigma_speed: float | None = None
+    cv_ned: FloatArray | None = None
     if out.cov_vel_cam_m2ps2 is not None:
         cv = _mat3(out.cov_vel_cam_m2ps2)
         cv_ned = _ENU_TO_NED @ (r @ cv @ r.T) @ _ENU_TO_NED.T
@@ -226,6 +232,7 @@ def guidance_from_track(out: TrackOutput, station: Station) -> Guidance | None:
         groundspeed_mps=gs,
         course_deg=course,
         time_to_threshold_s=ttt,
+        cov_vel_ned_m2ps2=cv_ned,
     )
     if g.valid and not g.numbers_finite():
         g = replace(g, valid=False)

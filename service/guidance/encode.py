@@ -132,13 +132,12 @@ def encode_odometry(
 
     pos_thr_ned_m: (3,) aircraft position in that frame. Velocity in the same NED frame
     (child_frame_id = MAV_FRAME_LOCAL_NED). Attitude unknown: q = [NaN, 0, 0, 0].
+    pose_covariance / velocity_covariance: the track's NED position (m^2) and velocity
+    ((m/s)^2) covariances, rotational entries NaN.
     time_usec: capture time (UTC us).
     """
-    vel_cov = (
-        NAN_COV21
-        if g.sigma_speed_mps is None
-        else _cov21(np.diag([g.sigma_speed_mps**2 / 2.0] * 2 + [g.sigma_v_m**2]))
-    )
+    # The track's own NED velocity covariance; unknown (NaN first element) without one.
+    vel_cov = NAN_COV21 if g.cov_vel_ned_m2ps2 is None else _cov21(g.cov_vel_ned_m2ps2)
     x, y, z = (float(c) for c in pos_thr_ned_m)
     vx, vy, vz = (float(v) for v in g.vel_ned_mps)
     return mav.MAVLink_odometry_message(

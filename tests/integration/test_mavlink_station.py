@@ -55,10 +55,12 @@ import numpy as np
 import pytest
 
 from calibration.station import Station, camera_to_geodetic
+from service.adapters.live import LiveSource
 from service.adapters.mavlink_link import Uplink
+from service.adapters.source import FrameSource
 from service.frame import Frame
 from service.guidance.compute import Guidance
-from service.guidance.settings import MavlinkSettings, Profile
+from service.guidance.settings import PROFILES, MavlinkSettings, Profile
 from service.pipeline import ChainConfig
 from service.runtime import Runtime, Snapshot
 from service.settings import ChainSettings
@@ -146,7 +148,7 @@ class StationRun:
         """Station-clock capture time of a GPS_INPUT (time_usec is capture UTC, whole us),
         as the key of the frame it came from (KeyError when no frame was captured then)."""
         t = m.time_usec * 1e-6 - self.wall_minus_clock
-        key = min(self.truth_by_t, key=lambda k: abs(k - t))
+        key = min(self.published, key=lambda k: abs(k - t))
         if abs(key - t) > 1e-4:
             raise KeyError(f"no frame captured at {t:.6f} s (nearest {key:.6f} s)")
         return key
@@ -156,13 +158,16 @@ def run_station(
     *,
     realtime: bool = False,
     profiles: tuple[Profile, ...] = ("gps_input",),
+    live_source: bool = False,
     alert_limit_m: float | None = None,
 ) -> StationRun:
     """Camera -> Runtime -> Uplink -> UDP -> FakeVehicle until the clip ends.
 
     The live simulated camera on SEGMENT. realtime=False: one fake clock (only the camera's
     waits move it); True: the monotonic clock (frames the worker is too slow for are dropped,
-    latency is real).
+    latency is real). live_source (real time only): the camera behind the station's
+    LiveSource capture thread, as `serve` runs it; LiveSource stamps each frame when the
+    camera's read returns (after rendering), so the truth comparison is then not made.
     """
     if alert_limit_m is None:
         alert_limit_m = ChainSettings().alert_limit_m
@@ -173,6 +178,11 @@ def run_station(
     scenario = make_scenario("approach", **SEGMENT)
     cam = TruthRecordingCamera(SimulatedCamera(scenario, loop=False, clock=clock, sleep=sleep))
     station = cam.inner.station
+    source: FrameSource = cam
+    if live_source:
+        if not realtime:
+            raise ValueError("live_source needs realtime=True (LiveSource stamps on its clock)")
+        source = LiveSource(lambda: cam, name="sim", pace_fps=0.0)
     vehicle = FakeVehicle(free_udp_port())
     published: dict[float, Guidance | None] = {}
     counts = {"chain_valid": 0, "runtime_valid": 0}
@@ -203,7 +213,7 @@ def run_station(
                     camera=cam.inner.intrinsics,
                     station=station,
                     chain=ChainConfig(wingspan_m=scenario.wingspan_m),
-                    source=cam,
+                    source=source,
                     alert_limit_m=alert_limit_m,
                     uplink=up,
                     stop_at_end=True,
@@ -249,7 +259,10 @@ def truth_errors(run: StationRun) -> list[tuple[float, float, float, float, bool
     within 2 sigma on both), errors in metres against the truth of the frame it came from."""
     rows = []
     for m in run.of_type("GPS_INPUT"):
-        lla = camera_to_geodetic(run.station, run.truth_by_t[run.capture_s(m)])
+        truth = run.truth_by_t.get(run.capture_s(m))
+        if truth is None:  # re-stamped by a LiveSource: no truth for this capture time
+            continue
+        lla = camera_to_geodetic(run.station, truth)
         dn = math.radians(m.lat * 1e-7 - lla[0]) * 6_371_000.0
         de = math.radians(m.lon * 1e-7 - lla[1]) * 6_371_000.0 * math.cos(math.radians(lla[0]))
         dh = math.hypot(dn, de)
@@ -305,6 +318,7 @@ def summary(run: StationRun) -> dict[str, Any]:
         "chain_valid_frames": run.chain_valid,
         "runtime_valid_frames": run.runtime_valid,
         "gps_input": len(gps),
+        "truth_compared": len(errs),
         "within_2sigma": sum(e[4] for e in errs),
         "share_within_2sigma": (sum(e[4] for e in errs) / len(errs)) if errs else None,
         "horiz_err_p50_m": float(np.median([e[0] for e in errs])) if errs else None,
@@ -375,23 +389,26 @@ def test_gps_input_within_its_claimed_2sigma_of_truth(station_run: StationRun) -
     assert within >= TRUTH_SHARE * len(errs), f"{within} of {len(errs)} within 2 sigma"
 
 
-def dump_messages(run: StationRun, per_type: int = 1) -> dict[str, list[dict[str, Any]]]:
-    """The first `per_type` messages of each type as the vehicle decoded them (fields)."""
-    out: dict[str, list[dict[str, Any]]] = {}
+def dump_messages(run: StationRun) -> dict[str, dict[str, Any]]:
+    """One message of each type as the vehicle decoded it (all fields): the one received in
+    the middle of that type's messages (mid-approach for the guidance profiles)."""
+    by_type: dict[str, list[Any]] = {}
     for _, m in run.received:
-        lst = out.setdefault(m.get_type(), [])
-        if len(lst) < per_type:
-            d = m.to_dict()
-            d["_signed"] = bool(m.get_signed())
-            lst.append(d)
+        by_type.setdefault(m.get_type(), []).append(m)
+    out: dict[str, dict[str, Any]] = {}
+    for name, msgs in by_type.items():
+        m = msgs[len(msgs) // 2]
+        out[name] = {**m.to_dict(), "_signed": bool(m.get_signed()), "_of": len(msgs)}
     return out
 
 
 def main(argv: list[str]) -> int:
-    """python -m tests.integration.test_mavlink_station [--realtime]"""
-    run = run_station(realtime="--realtime" in argv)
+    """python -m tests.integration.test_mavlink_station [--realtime] [--all-profiles]"""
+    profiles: tuple[Profile, ...] = PROFILES if "--all-profiles" in argv else ("gps_input",)
+    run = run_station(realtime="--realtime" in argv, profiles=profiles)
     s = summary(run)
     print(json.dumps(s, indent=2, default=str))
+    print(json.dumps(type_rates_hz(run), default=str))
     print(json.dumps(dump_messages(run), indent=2, default=str))
     ok = (
         s["gps_input"] >= 50

@@ -94,6 +94,24 @@ def test_odometry_threshold_frame() -> None:
     assert math.isnan(m.velocity_covariance[0])  # type: ignore[attr-defined]
 
 
+def test_odometry_velocity_covariance_is_the_tracks() -> None:
+    """vz's variance is the track's vertical velocity variance ((m/s)^2), not the vertical
+    position variance (m^2) it once was."""
+    out = track_at(STATION, on_glide_path(STATION, 1000.0), np.array([60.0, 0.0, -3.0]), 7.0)
+    cv_cam = np.diag([0.04, 0.09, 0.64])
+    g = guidance_from_track(replace(out, cov_vel_cam_m2ps2=cv_cam), STATION)
+    assert g is not None and g.cov_vel_ned_m2ps2 is not None
+    m = round_trip(encode.encode_odometry(g, np.zeros(3), UTC, reset_counter=0))
+    vc = m.velocity_covariance  # type: ignore[attr-defined]
+    c = g.cov_vel_ned_m2ps2
+    assert (vc[0], vc[1], vc[2], vc[6], vc[7], vc[11]) == pytest.approx(
+        (c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2]), rel=1e-6, abs=1e-9
+    )
+    assert float(np.trace(c)) == pytest.approx(float(np.trace(cv_cam)), rel=1e-9)
+    assert vc[11] != pytest.approx(g.sigma_v_m**2, rel=1e-3)
+    assert math.isnan(vc[15])  # angular rates unknown
+
+
 def test_landing_target_offset_and_local_frames() -> None:
     assert G is not None
     off = np.array([5.0, 1000.0, 60.0])
