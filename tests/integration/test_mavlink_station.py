@@ -149,7 +149,9 @@ class StationRun:
         as the key of the frame it came from (KeyError when no frame was captured then)."""
         t = m.time_usec * 1e-6 - self.wall_minus_clock
         key = min(self.published, key=lambda k: abs(k - t))
-        if abs(key - t) > 1e-4:
+        # UTC and the station clock are read a few microseconds apart at each send (and drift
+        # apart slowly in real time): 5 ms is unambiguous between frames 33 ms apart.
+        if abs(key - t) > 5e-3:
             raise KeyError(f"no frame captured at {t:.6f} s (nearest {key:.6f} s)")
         return key
 
