@@ -85,6 +85,10 @@ class ChainConfig:
     service.vision.wingtips leaves; residual scatter ~0.35-0.5 px at high tip contrast on
     rendered mp4v video);
     reinit_after_s: without a confirmed track for this long, the background is re-initialised;
+    init_objects: (re-)initialise with service.vision.background.init_background_objects
+    (erases an aircraft of any size, also in front of clouds); keep_fill: how the
+    target's box is filled at each background update ("coons", "delta" or "freeze", see
+    update_background);
     tracker_gate_hits: fixes a track needs before the search is confined to its gate (until
     then every tentative_full_every-th frame searches the whole frame, and afterwards every
     confirmed_full_every-th; 0 = never); consistency_fixes / consistency_window_s /
@@ -127,6 +131,7 @@ class ChainConfig:
     min_aspect: float = 0.0
     tip_iterations: int = 3
     reinit_after_s: float = 1.5
+    init_objects: bool = False
     tracker_gate_hits: int = 5
     tentative_full_every: int = 4
     confirmed_full_every: int = 15
@@ -344,7 +349,7 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
         # A distant aircraft on a straight-in approach hardly moves, so a temporal background
         # absorbs it; re-initialising (compact objects erased from plain sky) finds it again.
         gray = to_gray(frame.image)
-        bg = init_background(gray, cfg.init_median_px)
+        bg = init_background(gray, cfg.init_median_px, objects=cfg.init_objects)
         unconfirmed_since = t_s
 
     track = state.track

@@ -9,7 +9,8 @@ approach hardly moves in the image. Two measures keep the aircraft out of it:
 - spatial initialisation: in plain sky, small compact objects of the first frame are replaced
   by a large median of it, so an aircraft already in view at start is still found by
   differencing (a plain first-frame background would contain it); textured ground keeps the
-  first frame's values.
+  first frame's values. init_background_objects (opt-in) also erases an aircraft that is
+  larger than the median window or stands in front of a cloud.
 """
 
 from __future__ import annotations
@@ -28,8 +29,24 @@ BoxXYXY = tuple[int, int, int, int]
 # Neighbourhood (pixels) and outlier density below which a region counts as plain sky.
 TEXTURE_WINDOW_PX = 64
 PLAIN_SKY_DENSITY = 0.03
-# Smallest residual (grey levels) that marks an object to erase from the first background.
+# Smallest residual (grey levels) that marks an object to erase from the first background
+# (and, in init_background_objects, the smallest fine-texture residual of an object's edge).
 INIT_MIN_RESIDUAL = 6.0
+# Gap (half-size pixels) joined between the edge pixels of one object.
+INIT_JOIN_PX = 3
+# An object stands alone when the ring around its box (half-size pixels wide, at least) holds
+# at most this density of texture pixels (fine texture above INIT_RING_RESIDUAL grey levels
+# and INIT_RING_K_SIGMA noise; measured on rendered frames: open sky 0-0.01, soft cloud
+# 0.02-0.05, tree tops ~0.07, grass ~0.1); its box is grown by a margin (pixels, plus 10 % of
+# its size) before it is filled.
+INIT_RING_PX = 8
+INIT_RING_DENSITY = 0.02
+INIT_RING_RESIDUAL = 3.0
+INIT_RING_K_SIGMA = 3.0
+INIT_BOX_MARGIN_PX = 4
+# Growth of an object's mask before it is inpainted (its blur skirt), and Telea's radius, px.
+INIT_INPAINT_GROW_PX = 3
+INIT_INPAINT_RADIUS_PX = 3
 # Box size smoothing the border of a Coons-filled patch, pixels.
 CURVE_SMOOTH_PX = 9
 # sigma = MAD / 0.6745 for Gaussian noise.
@@ -63,14 +80,20 @@ def to_gray(image: U8Array) -> U8Array:
     return np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
 
 
-def init_background(gray: U8Array, median_px: int, k_sigma: float = 4.0) -> BackgroundModel:
+def init_background(
+    gray: U8Array, median_px: int, k_sigma: float = 4.0, *, objects: bool = False
+) -> BackgroundModel:
     """First background from one frame, with small compact objects in plain sky erased.
 
     med: the frame's median over a median_px window (computed at half resolution). Pixels
     that differ from med by more than k_sigma noise, in a neighbourhood where such pixels are
     rare (plain sky, not grass or trees), take the median value; everything else keeps the
     frame's own value, so textured ground does not light up in the first differences.
+    objects=True: init_background_objects instead (erases objects of any size, also in
+    front of clouds).
     """
+    if objects:
+        return init_background_objects(gray, median_px, k_sigma)
     k = max(3, (median_px // 2) | 1)
     small = cv2.resize(gray, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
     med_small = cv2.medianBlur(small, k)
@@ -91,6 +114,116 @@ def init_background(gray: U8Array, median_px: int, k_sigma: float = 4.0) -> Back
     replace = (grown > 0) & (density < PLAIN_SKY_DENSITY)
     mean = np.where(replace, med, frame).astype(np.float32)
     return BackgroundModel(mean, sigma, 0, gradient_magnitude(mean))
+
+
+def init_background_objects(gray: U8Array, median_px: int, k_sigma: float = 4.0) -> BackgroundModel:
+    """First background from one frame, with the objects that stand alone in the sky erased.
+
+    An aircraft already in view at start (at close range it hardly moves, and it may be
+    larger than any fixed median window) must not be part of the first background, or the
+    first differences show nothing of it. Objects are found by their fine texture
+    (|frame - 5x5 median| > k_sigma noise, at least INIT_MIN_RESIDUAL): sharp edges, which
+    soft clouds have little of and grass and trees have everywhere. The fine-texture pixels,
+    joined over a few pixels, form components; those that touch the image's left, right or
+    bottom border are the ground (with what stands on it). A component is an object in the
+    sky when it is isolated (touches no border), at most half the frame wide and a third of
+    it tall, and wholly above the ground's top edge. Each object's box (grown by a margin) is
+    filled from the sky around it: by the median_px median of the frame where the object is
+    thin enough for that median to erase it, else by a Coons patch from the box's border
+    (like the tracked target's box in update_background). Everything else keeps the frame's
+    own values, so clouds, ground and the horizon do not light up in the first differences.
+    """
+    h, w = gray.shape
+    frame = gray.astype(np.float32)
+    fine = frame - cv2.medianBlur(gray, 5).astype(np.float32)
+    sigma = robust_noise_sigma(fine)
+    texture = (np.abs(fine) > max(k_sigma * sigma, INIT_MIN_RESIDUAL)).astype(np.uint8)
+    # Half resolution: joining and labelling cost a quarter, and boxes need no finer grid.
+    small = cv2.resize(texture, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    small = cv2.dilate(
+        (small > 0).astype(np.uint8), np.ones((INIT_JOIN_PX, INIT_JOIN_PX), np.uint8)
+    )
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(small, connectivity=8)
+    mean = frame.copy()
+    # Summed-area table of the half-size fine texture at a lower threshold (grass and tree
+    # tops, which the object threshold leaves sparse, come out dense): density around objects.
+    weak = np.abs(fine) > max(INIT_RING_K_SIGMA * sigma, INIT_RING_RESIDUAL)
+    raw = cv2.resize(weak.astype(np.uint8), (w // 2, h // 2), interpolation=cv2.INTER_NEAREST)
+    sat = np.asarray(cv2.integral(raw), dtype=np.int32)
+    med: F32Array | None = None
+    for i in range(1, n):
+        x, y, bw, bh = (int(stats[i, j]) for j in range(4))
+        if x <= 0 or y <= 0 or x + bw >= w // 2 or y + bh >= h // 2:
+            continue  # touches the border: ground, or an object partly outside the frame
+        if 2 * bw > 0.5 * w or 2 * bh > h / 3 or not _stands_alone(sat, (x, y, bw, bh)):
+            continue
+        if 2 * min(bw, bh) <= median_px // 2:
+            # Thin or small: the median erases it and follows the cloud behind it best.
+            if med is None:
+                med = _half_res_median(gray, median_px)
+            x0, y0, x1, y1 = 2 * x, 2 * y, min(w, 2 * (x + bw)), min(h, 2 * (y + bh))
+            mean[y0:y1, x0:x1] = med[y0:y1, x0:x1]
+        else:
+            _inpaint_object(mean, gray, labels[y : y + bh, x : x + bw] == i, (2 * x, 2 * y))
+    return BackgroundModel(mean, sigma, 0, gradient_magnitude(mean))
+
+
+def _inpaint_object(
+    mean: F32Array, gray: U8Array, comp_half: npt.NDArray[np.bool_], origin_xy: tuple[int, int]
+) -> None:
+    """Fill one object of the first frame from the sky around it, in place in mean.
+
+    comp_half: (h, w) the object's component at half size, its box's top-left at origin_xy
+    (full-size pixels). Holes are filled (a large fuselage has no fine texture inside), the
+    mask is grown by INIT_INPAINT_GROW_PX for the blur skirt, and the masked pixels are
+    inpainted (Telea) from the unmasked ones around: the cloud behind the object continues
+    into it, where a fill of the whole box would leave the cloud's structure as a residual.
+    """
+    hh, ww = mean.shape
+    g = INIT_INPAINT_GROW_PX
+    ch, cw = comp_half.shape
+    pad = np.zeros((ch + 2, cw + 2), np.uint8)
+    pad[1:-1, 1:-1] = comp_half
+    outside = pad.copy()
+    cv2.floodFill(outside, None, (0, 0), 1)
+    solid = (pad > 0) | (outside == 0)  # the component and the holes inside it
+    ox, oy = origin_xy
+    x0, y0 = max(0, ox - 2 - 2 * g), max(0, oy - 2 - 2 * g)
+    x1, y1 = min(ww, ox + 2 * cw + 2 + 2 * g), min(hh, oy + 2 * ch + 2 + 2 * g)
+    mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    full = cv2.resize(solid.astype(np.uint8), (2 * (cw + 2), 2 * (ch + 2)), interpolation=0)
+    mx0, my0 = ox - 2 - x0, oy - 2 - y0
+    sub = full[max(0, -my0) : mask.shape[0] - my0, max(0, -mx0) : mask.shape[1] - mx0]
+    mask[max(0, my0) : max(0, my0) + sub.shape[0], max(0, mx0) : max(0, mx0) + sub.shape[1]] = sub
+    mask = cv2.dilate(mask, np.ones((2 * g + 1, 2 * g + 1), np.uint8))
+    patch = cv2.inpaint(gray[y0:y1, x0:x1], mask, INIT_INPAINT_RADIUS_PX, cv2.INPAINT_TELEA)
+    sel = mask > 0
+    mean[y0:y1, x0:x1][sel] = patch[sel].astype(np.float32)
+
+
+def _half_res_median(gray: U8Array, median_px: int) -> F32Array:
+    """(H, W) float32 median of the frame over a median_px window (taken at half size)."""
+    k = max(3, (median_px // 2) | 1)
+    small = cv2.resize(gray, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
+    med = cv2.resize(cv2.medianBlur(small, k), (gray.shape[1], gray.shape[0]))
+    return np.asarray(med, dtype=np.float32)
+
+
+def _stands_alone(sat: npt.NDArray[np.int32], xywh: tuple[int, int, int, int]) -> bool:
+    """True when the ring around a box (half-size pixels; as wide as half the box's larger
+    side, at least INIT_RING_PX) holds few texture pixels: the object stands in open sky,
+    not on the tree line, the ground or inside a textured cloud edge."""
+    x, y, bw, bh = xywh
+    hh, ww = sat.shape[0] - 1, sat.shape[1] - 1
+    r = max(INIT_RING_PX, max(bw, bh) // 2)
+    x0, y0, x1, y1 = max(0, x - r), max(0, y - r), min(ww, x + bw + r), min(hh, y + bh + r)
+
+    def box_sum(a0: int, b0: int, a1: int, b1: int) -> int:
+        return int(sat[b1, a1] - sat[b0, a1] - sat[b1, a0] + sat[b0, a0])
+
+    ring = box_sum(x0, y0, x1, y1) - box_sum(x, y, x + bw, y + bh)
+    area = (x1 - x0) * (y1 - y0) - bw * bh
+    return bool(area > 0 and ring <= INIT_RING_DENSITY * area)
 
 
 def robust_noise_sigma(diff: F32Array, step: int = 4) -> float:
@@ -128,7 +261,9 @@ def update_background(
     the target: their inside is not averaged (that would absorb the aircraft) but filled by
     a Coons patch from the updated background on the box's border, so the sky behind the
     aircraft still follows drifting clouds (fill="coons"), or keeping the old background
-    (fill="freeze"). Returns a new model; bg is not modified.
+    (fill="freeze"), or the old background plus the Coons patch of the border's change
+    (fill="delta": keeps the sky's texture behind the aircraft). Returns a new model; bg is
+    not modified.
     """
     new: F32Array = np.asarray(
         cv2.addWeighted(bg.mean, 1.0 - alpha, gray.astype(np.float32), alpha, 0.0),
@@ -139,6 +274,11 @@ def update_background(
         x0, y0, x1, y1 = max(box[0], 0), max(box[1], 0), min(box[2], w), min(box[3], h)
         if fill == "freeze":
             new[y0:y1, x0:x1] = bg.mean[y0:y1, x0:x1]
+        elif fill == "delta" and x1 - x0 >= 3 and y1 - y0 >= 3:
+            # The old inside plus the Coons patch of the change on the border: the sky's
+            # texture behind the aircraft stays, its illumination follows the surroundings.
+            old = bg.mean[y0:y1, x0:x1]
+            new[y0:y1, x0:x1] = old + coons_fill(new[y0:y1, x0:x1] - old)
         elif x1 - x0 >= 3 and y1 - y0 >= 3:
             new[y0:y1, x0:x1] = coons_fill(new[y0:y1, x0:x1])
     return BackgroundModel(new, bg.noise_sigma, 0, gradient_magnitude(new))
