@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from calibration.camera_file import CameraIntrinsics
 from service.frame import Frame
@@ -41,7 +42,9 @@ from service.tracking.tracker import TrackStage, TrackState
 from service.vision.background import (
     BackgroundModel,
     BoxXYXY,
+    aircraft_region,
     init_background,
+    keep_region,
     to_gray,
     update_background,
 )
@@ -60,6 +63,10 @@ from service.vision.target import (
 )
 from service.vision.wingtips import measure_wingtips
 
+# keep_fill="aircraft": the region kept for the aircraft is this much longer than the span
+# its track implies, so that a track's span short by some percent does not leave the tips to
+# be absorbed (and the span shrink further).
+REGION_SPAN_SCALE = 1.0
 # Refined span vs the blob's binary span: beyond this ratio the refinement ran off the wing.
 MAX_SPAN_REFINE_RATIO = 1.4
 
@@ -88,7 +95,8 @@ class ChainConfig:
     init_objects: (re-)initialise with service.vision.background.init_background_objects
     (erases an aircraft of any size, also in front of clouds); keep_fill: how the
     target's box is filled at each background update ("coons", "delta" or "freeze", see
-    update_background);
+    update_background; "aircraft": only the aircraft's shape in it keeps the old background,
+    see service.vision.background.keep_region);
     tracker_gate_hits: fixes a track needs before the search is confined to its gate (until
     then every tentative_full_every-th frame searches the whole frame, and afterwards every
     confirmed_full_every-th; 0 = never); consistency_fixes / consistency_window_s /
@@ -122,7 +130,7 @@ class ChainConfig:
     gate_scale: float = 0.65
     gate_margin_px: float = 16.0
     keep_margin_px: int = 6
-    keep_fill: str = "coons"
+    keep_fill: str = "aircraft"
     span_ratio: float = 1.35
     span_slack_px: float = 3.0
     max_search_span_frac: float = 0.5
@@ -131,7 +139,7 @@ class ChainConfig:
     min_aspect: float = 0.0
     tip_iterations: int = 3
     reinit_after_s: float = 1.5
-    init_objects: bool = False
+    init_objects: bool = True
     tracker_gate_hits: int = 5
     tentative_full_every: int = 4
     confirmed_full_every: int = 15
@@ -220,6 +228,23 @@ def _track_box(
     )
     x0, y0, x1, y1 = _grow(box, 0, size_wh)
     return None if x1 - x0 < 3 or y1 - y0 < 3 else (x0, y0, x1, y1)
+
+
+def _track_region(
+    state: ChainState, track: TrackState, keep: BoxXYXY, meas: WingspanMeasurement | None
+) -> npt.NDArray[np.bool_]:
+    """Where the tracked aircraft can be inside its keep box (keep_fill="aircraft"): its
+    shape around the track's position and span, along this frame's measured wing line (or
+    level without a measurement)."""
+    uv = project_points(state.cam, track.x[:3].reshape(1, 3))[0]
+    span = state.cam.fx * state.cfg.wingspan_m / float(np.linalg.norm(track.x[:3]))
+    axis = np.array([1.0, 0.0])
+    if meas is not None:
+        e = meas.tips_uv[1] - meas.tips_uv[0]
+        n = float(np.hypot(e[0], e[1]))
+        if n > 1.0:
+            axis = e / n
+    return aircraft_region(keep, uv, axis, REGION_SPAN_SCALE * span)
 
 
 def _expectation(
@@ -385,9 +410,13 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     new_track = cfg.tracker.advance(None if switch else track, fix, t_s)
 
     keep = _track_box(state, new_track, size_wh)
+    region = None
+    if cfg.keep_fill == "aircraft" and keep is not None and new_track is not None:
+        region = _track_region(state, new_track, keep, meas)
     bg = _maybe_update_background(
-        state, bg=bg, frame=frame, keep=keep, noise=noise, noise_is_fresh=gate is None
-    )
+        state, bg=bg, frame=frame, keep=keep, noise=noise, noise_is_fresh=gate is None,
+        region=region,
+    )  # fmt: skip
 
     scatter = _recent_scatter(state, new_track, fix, restarted=switch or new_track is not track)
     consistent = _consistent(scatter, cfg)
@@ -449,8 +478,12 @@ def _maybe_update_background(
     keep: BoxXYXY | None,
     noise: float,
     noise_is_fresh: bool,
+    region: npt.NDArray[np.bool_] | None = None,
 ) -> BackgroundModel:
-    """Blend the frame into the background every bg_update_every frames (full frame)."""
+    """Blend the frame into the background every bg_update_every frames (full frame).
+
+    region: the aircraft's shape inside keep (keep_fill="aircraft"): only it keeps the old
+    background, the rest of the box is blended like the sky around it."""
     cfg = state.cfg
     n = bg.frames_since_update + 1
     sigma = 0.8 * bg.noise_sigma + 0.2 * noise if noise_is_fresh else bg.noise_sigma
@@ -461,7 +494,10 @@ def _maybe_update_background(
         dt = max(1e-3, float(frame.t_capture_s) - state.last_t_s)
     alpha = min(1.0, 1.0 - (1.0 - min(cfg.bg_alpha_per_s * dt, 1.0)) ** n)
     gray = to_gray(frame.image)
-    new = update_background(bg, gray, alpha, () if keep is None else (keep,), cfg.keep_fill)
+    boxes = () if keep is None or region is not None else (keep,)
+    new = update_background(bg, gray, alpha, boxes, cfg.keep_fill)
+    if keep is not None and region is not None:
+        new = keep_region(new, bg, gray, keep, region)
     # Noise from a 4x sub-sample (the estimator sub-samples anyway): a fraction of the cost.
     fresh = robust_noise_sigma(difference(gray[::4, ::4], new.mean[::4, ::4]), step=1)
     return BackgroundModel(new.mean, 0.7 * sigma + 0.3 * fresh, 0, new.edge)

@@ -23,6 +23,7 @@ import numpy.typing as npt
 
 F32Array = npt.NDArray[np.float32]
 U8Array = npt.NDArray[np.uint8]
+FloatArray = npt.NDArray[np.float64]
 
 BoxXYXY = tuple[int, int, int, int]
 
@@ -44,9 +45,25 @@ INIT_RING_DENSITY = 0.02
 INIT_RING_RESIDUAL = 3.0
 INIT_RING_K_SIGMA = 3.0
 INIT_BOX_MARGIN_PX = 4
-# Growth of an object's mask before it is inpainted (its blur skirt), and Telea's radius, px.
-INIT_INPAINT_GROW_PX = 3
+# Closing of an object's edge pixels, their growth before they are inpainted (the blur
+# skirt) and Telea's radius, pixels.
+INIT_CLOSE_PX = 5
+INIT_INPAINT_GROW_PX = 2
 INIT_INPAINT_RADIUS_PX = 3
+# Where a fixed-wing aircraft can be, as fractions of its span (aircraft_region): the wing
+# line's half thickness (at least AIRCRAFT_MIN_HALF_THICK_PX), the body's half width and its
+# extent above (fin) and below (gear, prop disc) the wing line; grown by a skirt (pixels).
+AIRCRAFT_WING_HALF_THICK = 0.05
+AIRCRAFT_MIN_HALF_THICK_PX = 2.5
+AIRCRAFT_BODY_HALF_WIDTH = 0.22
+AIRCRAFT_BODY_UP = 0.4
+AIRCRAFT_BODY_DOWN = 0.3
+AIRCRAFT_SKIRT_PX = 3.0
+# keep_region: a region pixel is the aircraft's when it differs from the background in the
+# aircraft's sign by more than KEEP_K_SIGMA noise and KEEP_MIN_DN grey levels; skirt, px.
+KEEP_K_SIGMA = 3.0
+KEEP_MIN_DN = 3.0
+KEEP_SKIRT_PX = 2
 # Box size smoothing the border of a Coons-filled patch, pixels.
 CURVE_SMOOTH_PX = 9
 # sigma = MAD / 0.6745 for Gaussian noise.
@@ -164,38 +181,44 @@ def init_background_objects(gray: U8Array, median_px: int, k_sigma: float = 4.0)
             x0, y0, x1, y1 = 2 * x, 2 * y, min(w, 2 * (x + bw)), min(h, 2 * (y + bh))
             mean[y0:y1, x0:x1] = med[y0:y1, x0:x1]
         else:
-            _inpaint_object(mean, gray, labels[y : y + bh, x : x + bw] == i, (2 * x, 2 * y))
+            x0, y0, x1, y1 = 2 * x, 2 * y, min(w, 2 * (x + bw)), min(h, 2 * (y + bh))
+            comp = cv2.resize(
+                (labels[y : y + bh, x : x + bw] == i).astype(np.uint8),
+                (x1 - x0, y1 - y0),
+                interpolation=cv2.INTER_NEAREST,
+            )
+            # The object's own edge pixels (not the joined halo around them).
+            _inpaint_object(mean, gray, (comp > 0) & (texture[y0:y1, x0:x1] > 0), (x0, y0))
     return BackgroundModel(mean, sigma, 0, gradient_magnitude(mean))
 
 
 def _inpaint_object(
-    mean: F32Array, gray: U8Array, comp_half: npt.NDArray[np.bool_], origin_xy: tuple[int, int]
+    mean: F32Array, gray: U8Array, edges: npt.NDArray[np.bool_], origin_xy: tuple[int, int]
 ) -> None:
     """Fill one object of the first frame from the sky around it, in place in mean.
 
-    comp_half: (h, w) the object's component at half size, its box's top-left at origin_xy
-    (full-size pixels). Holes are filled (a large fuselage has no fine texture inside), the
-    mask is grown by INIT_INPAINT_GROW_PX for the blur skirt, and the masked pixels are
-    inpainted (Telea) from the unmasked ones around: the cloud behind the object continues
-    into it, where a fill of the whole box would leave the cloud's structure as a residual.
+    edges: (h, w) the object's fine-texture pixels, the box's top-left at origin_xy. They
+    are closed over INIT_CLOSE_PX and their holes filled (a large fuselage has no fine
+    texture inside), the mask is grown by INIT_INPAINT_GROW_PX for the blur skirt, and the
+    masked pixels are inpainted (Telea) from the unmasked ones around: the cloud behind the
+    object continues into it, where a fill of the whole box would leave the cloud's
+    structure as a residual. The tighter the mask, the smaller what the fill gets wrong.
     """
     hh, ww = mean.shape
     g = INIT_INPAINT_GROW_PX
-    ch, cw = comp_half.shape
-    pad = np.zeros((ch + 2, cw + 2), np.uint8)
-    pad[1:-1, 1:-1] = comp_half
-    outside = pad.copy()
-    cv2.floodFill(outside, None, (0, 0), 1)
-    solid = (pad > 0) | (outside == 0)  # the component and the holes inside it
+    pad = 2 + INIT_CLOSE_PX + g
     ox, oy = origin_xy
-    x0, y0 = max(0, ox - 2 - 2 * g), max(0, oy - 2 - 2 * g)
-    x1, y1 = min(ww, ox + 2 * cw + 2 + 2 * g), min(hh, oy + 2 * ch + 2 + 2 * g)
-    mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
-    full = cv2.resize(solid.astype(np.uint8), (2 * (cw + 2), 2 * (ch + 2)), interpolation=0)
-    mx0, my0 = ox - 2 - x0, oy - 2 - y0
-    sub = full[max(0, -my0) : mask.shape[0] - my0, max(0, -mx0) : mask.shape[1] - mx0]
-    mask[max(0, my0) : max(0, my0) + sub.shape[0], max(0, mx0) : max(0, mx0) + sub.shape[1]] = sub
-    mask = cv2.dilate(mask, np.ones((2 * g + 1, 2 * g + 1), np.uint8))
+    eh, ew = edges.shape
+    x0, y0 = max(0, ox - pad), max(0, oy - pad)
+    x1, y1 = min(ww, ox + ew + pad), min(hh, oy + eh + pad)
+    m = np.zeros((y1 - y0 + 2, x1 - x0 + 2), np.uint8)  # one spare pixel all round
+    m[oy - y0 + 1 : oy - y0 + 1 + eh, ox - x0 + 1 : ox - x0 + 1 + ew] = edges
+    k = np.ones((INIT_CLOSE_PX, INIT_CLOSE_PX), np.uint8)
+    m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)
+    outside = m.copy()
+    cv2.floodFill(outside, None, (0, 0), 1)
+    solid = ((m > 0) | (outside == 0)).astype(np.uint8)[1:-1, 1:-1]
+    mask = cv2.dilate(solid, np.ones((2 * g + 1, 2 * g + 1), np.uint8))
     patch = cv2.inpaint(gray[y0:y1, x0:x1], mask, INIT_INPAINT_RADIUS_PX, cv2.INPAINT_TELEA)
     sel = mask > 0
     mean[y0:y1, x0:x1][sel] = patch[sel].astype(np.float32)
@@ -282,6 +305,71 @@ def update_background(
         elif x1 - x0 >= 3 and y1 - y0 >= 3:
             new[y0:y1, x0:x1] = coons_fill(new[y0:y1, x0:x1])
     return BackgroundModel(new, bg.noise_sigma, 0, gradient_magnitude(new))
+
+
+def aircraft_region(
+    box: BoxXYXY, centre_uv: FloatArray, axis_uv: FloatArray, span_px: float
+) -> npt.NDArray[np.bool_]:
+    """(y1 - y0, x1 - x0) mask of where a fixed-wing aircraft of span_px can be in the box.
+
+    The wing line from tip to tip (axis_uv: (2,) unit vector along it, centre_uv: (2,) the
+    tip midpoint, frame pixels), AIRCRAFT_WING_HALF_THICK of the span thick (at least
+    AIRCRAFT_MIN_HALF_THICK_PX), and the body around the midpoint (fuselage, fin, gear, prop
+    disc): AIRCRAFT_BODY_HALF_WIDTH of the span to either side, from AIRCRAFT_BODY_UP above
+    the wing line to AIRCRAFT_BODY_DOWN below it; everything grown by AIRCRAFT_SKIRT_PX.
+    """
+    x0, y0, x1, y1 = box
+    uu, vv = np.meshgrid(np.arange(x0, x1) + 0.0, np.arange(y0, y1) + 0.0)
+    du, dv = uu - float(centre_uv[0]), vv - float(centre_uv[1])
+    ax, ay = float(axis_uv[0]), float(axis_uv[1])
+    s = du * ax + dv * ay  # along the wing
+    t = -du * ay + dv * ax  # across it, + = down in the image for a level wing
+    if ax < 0:
+        t = -t
+    g = AIRCRAFT_SKIRT_PX
+    half_thick = max(AIRCRAFT_MIN_HALF_THICK_PX, AIRCRAFT_WING_HALF_THICK * span_px) + g
+    wing = (np.abs(s) <= 0.5 * span_px + g) & (np.abs(t) <= half_thick)
+    body = (np.abs(s) <= AIRCRAFT_BODY_HALF_WIDTH * span_px + g) & (
+        (t >= -AIRCRAFT_BODY_UP * span_px - g) & (t <= AIRCRAFT_BODY_DOWN * span_px + g)
+    )
+    return np.asarray(wing | body, dtype=np.bool_)
+
+
+def keep_region(
+    new: BackgroundModel,
+    old: BackgroundModel,
+    gray: U8Array,
+    box: BoxXYXY,
+    region: npt.NDArray[np.bool_],
+) -> BackgroundModel:
+    """new with the old background restored where the aircraft is, inside the box.
+
+    The selective update by the aircraft's shape: region ((h, w), the box's pixels the
+    aircraft can cover) keeps the old value only where the frame differs from it in the
+    aircraft's own sign (the sign of the summed difference over the region) by more than
+    KEEP_K_SIGMA noise (at least KEEP_MIN_DN grey levels), grown by KEEP_SKIRT_PX. The rest
+    follows the frame like the sky around it, so what a fill leaves (cloud texture) does not
+    build up next to the wing tips, and a ghost of the aircraft (the opposite sign) heals.
+    new is not modified; its gradient is re-taken around the box.
+    """
+    x0, y0, x1, y1 = box
+    old_box = old.mean[y0:y1, x0:x1]
+    d = gray[y0:y1, x0:x1].astype(np.float32) - old_box
+    sign = 1.0 if float(d[region].sum()) >= 0 else -1.0
+    thr = max(KEEP_K_SIGMA * old.noise_sigma, KEEP_MIN_DN)
+    k = 2 * KEEP_SKIRT_PX + 1
+    body = cv2.dilate((sign * d > thr).astype(np.uint8), np.ones((k, k), np.uint8)) > 0
+    keep = region & body
+    mean = new.mean.copy()
+    mean[y0:y1, x0:x1][keep] = old_box[keep]
+    edge = None
+    if new.edge is not None:
+        edge = new.edge.copy()
+        h, w = mean.shape
+        a0, b0, a1, b1 = max(0, x0 - 3), max(0, y0 - 3), min(w, x1 + 3), min(h, y1 + 3)
+        local = gradient_magnitude(mean[b0:b1, a0:a1])
+        edge[y0:y1, x0:x1] = local[y0 - b0 : y1 - b0, x0 - a0 : x1 - a0]
+    return BackgroundModel(mean, new.noise_sigma, new.frames_since_update, edge)
 
 
 def coons_fill(patch: F32Array) -> F32Array:

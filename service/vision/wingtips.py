@@ -49,6 +49,23 @@ PLATEAU_PX = 4.0
 EDGE_PASSES = 3
 # First sample of the integrated tail, relative to the crude (binary) end point.
 INNER_START = -2
+# Widest across-wing half window (pixels); the wing's cross profile near a tip counts out to
+# where it falls below CROSS_FRACTION of its peak (the peak sought within CROSS_CORE_PX of
+# the crude tip's line), plus CROSS_MARGIN_PX for the blur.
+MAX_HALF_WIDTH_PX = 15
+CROSS_FRACTION = 0.15
+CROSS_CORE_PX = 3.0
+CROSS_MARGIN_PX = 3.0
+# _trim_crude_tips (spans of TRIM_MIN_SPAN_PX and more): the band across the wing line (a
+# fraction of the span, at least TRIM_MIN_BAND_PX to either side), where along the half span
+# the wing's level is taken and from where its end is sought, and the fraction of that level
+# below which the wing has ended.
+TRIM_MIN_SPAN_PX = 30.0
+TRIM_BAND = 0.05
+TRIM_MIN_BAND_PX = 3.0
+TRIM_FROM_PLATEAU = 0.45
+TRIM_FROM = 0.75
+TRIM_FRACTION = 0.2
 # Sampling step along and across the wing, pixels.
 STEP_PX = 0.5
 # Floor on the span sigma: what the model cannot know (PSF asymmetry, compression).
@@ -184,7 +201,93 @@ def _half_width(cand: Candidate, tip: FloatArray, axis: FloatArray, inner_px: in
         return 3
     normal = np.array([-axis[1], axis[0]])
     t = np.abs(d[near] @ normal)
-    return int(min(3 + math.ceil(float(t.max())), 15))
+    return int(min(3 + math.ceil(float(t.max())), MAX_HALF_WIDTH_PX))
+
+
+def _profile_half_width(  # noqa: PLR0917 - the patch, the tip and its frame
+    diff: F32Array,
+    origin_xy: tuple[int, int],
+    tip: FloatArray,
+    outward: FloatArray,
+    inner_px: int,
+    mask_half_px: int,
+) -> int:
+    """Across-wing half window from the wing's own cross profile just inside the tip.
+
+    The mask near a tip at close range also holds what is not wing (gear, a cloud residual,
+    noise joined by the linking): summed across, it drags the edge. The cross profile
+    g(t) = sum over s in [-inner, -2] of the signed difference, taken over the mask's
+    extent, is followed out from its peak near the wing line while it stays above
+    CROSS_FRACTION of the peak; the half window is that extent plus a blur margin, never
+    wider than the mask's.
+    """
+    normal = np.array([-outward[1], outward[0]])
+    s = np.arange(-inner_px, -2 + STEP_PX / 2, STEP_PX, dtype=np.float64)
+    t = np.arange(-mask_half_px, mask_half_px + STEP_PX / 2, STEP_PX, dtype=np.float64)
+    grid = (
+        tip[None, None, :]
+        + s[:, None, None] * outward[None, None, :]
+        + t[None, :, None] * normal[None, None, :]
+    )  # (n_s, n_t, 2)
+    g = _sample_grid(diff, origin_xy, grid).astype(np.float64).sum(axis=0)  # (n_t,)
+    core = np.abs(t) <= CROSS_CORE_PX
+    g = g * (1.0 if g[core].sum() >= 0 else -1.0)
+    i_pk = int(np.argmax(np.where(core, g, -np.inf)))
+    peak = float(g[i_pk])
+    if not peak > 0:
+        return mask_half_px
+    lo = hi = i_pk
+    while lo > 0 and g[lo - 1] > CROSS_FRACTION * peak:
+        lo -= 1
+    while hi < len(t) - 1 and g[hi + 1] > CROSS_FRACTION * peak:
+        hi += 1
+    extent = max(abs(float(t[lo])), abs(float(t[hi])))
+    return int(min(mask_half_px, max(3, math.ceil(extent + CROSS_MARGIN_PX))))
+
+
+def _trim_crude_tips(diff: F32Array, origin_xy: tuple[int, int], tips: FloatArray) -> FloatArray:
+    """(2, 2) crude tips pulled in to where the wing itself ends along the tip-to-tip line.
+
+    The mask's end points at close range often sit on something joined to the wing tip
+    (a cloud residual, noise linked over a gap): the area method started there takes its
+    plateau partly off the wing. The wing's profile along the line (the signed difference
+    summed over a band across it, TRIM_BAND of the span wide, at least TRIM_MIN_BAND_PX) is
+    followed out from TRIM_FROM of the half span, past the fuselage, while it stays above
+    TRIM_FRACTION of the wing's median level over [TRIM_FROM_PLATEAU, TRIM_FROM] of the half
+    span; a crude tip beyond the first point where it falls below is moved in to it (never
+    out).
+    """
+    mid = tips.mean(axis=0)
+    e = tips[1] - tips[0]
+    half = 0.5 * float(np.hypot(e[0], e[1]))
+    if not half > 0:
+        return tips
+    axis = e / (2.0 * half)
+    normal = np.array([-axis[1], axis[0]])
+    band = max(TRIM_MIN_BAND_PX, TRIM_BAND * 2.0 * half)
+    t = np.arange(-band, band + STEP_PX / 2, STEP_PX, dtype=np.float64)
+    out = tips.copy()
+    for k, direction in ((0, -1.0), (1, 1.0)):
+        s = np.arange(0.0, half + STEP_PX / 2, STEP_PX, dtype=np.float64)
+        grid = (
+            mid[None, None, :]
+            + direction * s[:, None, None] * axis[None, None, :]
+            + t[None, :, None] * normal[None, None, :]
+        )  # (n_s, n_t, 2)
+        prof = _sample_grid(diff, origin_xy, grid).astype(np.float64).sum(axis=1)  # (n_s,)
+        wing = (s >= TRIM_FROM_PLATEAU * half) & (s <= TRIM_FROM * half)
+        level = float(np.median(prof[wing]))
+        sign = 1.0 if level >= 0 else -1.0
+        level, prof = abs(level), sign * prof
+        if not level > 0:
+            continue
+        beyond = np.nonzero((s > TRIM_FROM * half) & (prof < TRIM_FRACTION * level))[0]
+        if len(beyond) == 0:
+            continue
+        s_end = float(s[beyond[0]])
+        if s_end < half - 1.0:
+            out[k] = mid + direction * s_end * axis
+    return np.asarray(out, dtype=np.float64)
 
 
 def measure_wingtips(
@@ -199,6 +302,8 @@ def measure_wingtips(
     Falls back to None when either tip has no usable grey-level plateau.
     """
     tips = cand.crude_tips_uv.copy()
+    if cand.span_px >= TRIM_MIN_SPAN_PX:
+        tips = _trim_crude_tips(diff, origin_xy, tips)
     est: tuple[TipEstimate, TipEstimate] | None = None
     for _ in range(iterations):
         e = tips[1] - tips[0]
@@ -212,7 +317,9 @@ def measure_wingtips(
             origin_xy,
             crude_uv=tips[0],
             outward=-axis,
-            half_width_px=_half_width(cand, tips[0], axis, inner),
+            half_width_px=_profile_half_width(
+                diff, origin_xy, tips[0], -axis, inner, _half_width(cand, tips[0], axis, inner)
+            ),
             inner_px=inner,
             noise_sigma=noise_sigma,
         )
@@ -221,7 +328,9 @@ def measure_wingtips(
             origin_xy,
             crude_uv=tips[1],
             outward=axis,
-            half_width_px=_half_width(cand, tips[1], axis, inner),
+            half_width_px=_profile_half_width(
+                diff, origin_xy, tips[1], axis, inner, _half_width(cand, tips[1], axis, inner)
+            ),
             inner_px=inner,
             noise_sigma=noise_sigma,
         )
