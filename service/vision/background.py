@@ -38,13 +38,11 @@ INIT_JOIN_PX = 3
 # An object stands alone when the ring around its box (half-size pixels wide, at least) holds
 # at most this density of texture pixels (fine texture above INIT_RING_RESIDUAL grey levels
 # and INIT_RING_K_SIGMA noise; measured on rendered frames: open sky 0-0.01, soft cloud
-# 0.02-0.05, tree tops ~0.07, grass ~0.1); its box is grown by a margin (pixels, plus 10 % of
-# its size) before it is filled.
+# 0.02-0.05, tree tops ~0.07, grass ~0.1).
 INIT_RING_PX = 8
 INIT_RING_DENSITY = 0.02
 INIT_RING_RESIDUAL = 3.0
 INIT_RING_K_SIGMA = 3.0
-INIT_BOX_MARGIN_PX = 4
 # Closing of an object's edge pixels, their growth before they are inpainted (the blur
 # skirt) and Telea's radius, pixels.
 INIT_CLOSE_PX = 5
@@ -133,23 +131,26 @@ def init_background(
     return BackgroundModel(mean, sigma, 0, gradient_magnitude(mean))
 
 
-def init_background_objects(gray: U8Array, median_px: int, k_sigma: float = 4.0) -> BackgroundModel:
+def init_background_objects(
+    gray: U8Array, median_px: int = 0, k_sigma: float = 4.0
+) -> BackgroundModel:
     """First background from one frame, with the objects that stand alone in the sky erased.
 
     An aircraft already in view at start (at close range it hardly moves, and it may be
-    larger than any fixed median window) must not be part of the first background, or the
-    first differences show nothing of it. Objects are found by their fine texture
-    (|frame - 5x5 median| > k_sigma noise, at least INIT_MIN_RESIDUAL): sharp edges, which
-    soft clouds have little of and grass and trees have everywhere. The fine-texture pixels,
-    joined over a few pixels, form components; those that touch the image's left, right or
-    bottom border are the ground (with what stands on it). A component is an object in the
-    sky when it is isolated (touches no border), at most half the frame wide and a third of
-    it tall, and wholly above the ground's top edge. Each object's box (grown by a margin) is
-    filled from the sky around it: by the median_px median of the frame where the object is
-    thin enough for that median to erase it, else by a Coons patch from the box's border
-    (like the tracked target's box in update_background). Everything else keeps the frame's
-    own values, so clouds, ground and the horizon do not light up in the first differences.
+    larger than any median window) must not be part of the first background, or the first
+    differences show nothing of it; and a fill that leaves the cloud behind it wrong puts
+    residuals next to its wing tips. Objects are found by their fine texture
+    (|frame - 5x5 median| > k_sigma noise, at least INIT_MIN_RESIDUAL grey levels): sharp
+    edges, which soft clouds have little of and grass and trees have everywhere. The
+    fine-texture pixels, joined over INIT_JOIN_PX (half size), form components. One is an
+    object in the sky when it touches no image border (the ground does), is at most half the
+    frame wide and a third of it tall, and the ring around it holds little texture
+    (_stands_alone: open sky, not the tree line, grass or a textured cloud). Each object's own
+    edge pixels, closed and with their holes filled, are inpainted from the sky around them
+    (_inpaint_object); every other pixel keeps the frame's value. median_px is not used (the
+    signature is init_background's).
     """
+    del median_px
     h, w = gray.shape
     frame = gray.astype(np.float32)
     fine = frame - cv2.medianBlur(gray, 5).astype(np.float32)
@@ -157,9 +158,8 @@ def init_background_objects(gray: U8Array, median_px: int, k_sigma: float = 4.0)
     texture = (np.abs(fine) > max(k_sigma * sigma, INIT_MIN_RESIDUAL)).astype(np.uint8)
     # Half resolution: joining and labelling cost a quarter, and boxes need no finer grid.
     small = cv2.resize(texture, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
-    small = cv2.dilate(
-        (small > 0).astype(np.uint8), np.ones((INIT_JOIN_PX, INIT_JOIN_PX), np.uint8)
-    )
+    join = np.ones((INIT_JOIN_PX, INIT_JOIN_PX), np.uint8)
+    small = cv2.dilate((small > 0).astype(np.uint8), join)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(small, connectivity=8)
     mean = frame.copy()
     # Summed-area table of the half-size fine texture at a lower threshold (grass and tree
@@ -167,28 +167,20 @@ def init_background_objects(gray: U8Array, median_px: int, k_sigma: float = 4.0)
     weak = np.abs(fine) > max(INIT_RING_K_SIGMA * sigma, INIT_RING_RESIDUAL)
     raw = cv2.resize(weak.astype(np.uint8), (w // 2, h // 2), interpolation=cv2.INTER_NEAREST)
     sat = np.asarray(cv2.integral(raw), dtype=np.int32)
-    med: F32Array | None = None
     for i in range(1, n):
         x, y, bw, bh = (int(stats[i, j]) for j in range(4))
         if x <= 0 or y <= 0 or x + bw >= w // 2 or y + bh >= h // 2:
             continue  # touches the border: ground, or an object partly outside the frame
         if 2 * bw > 0.5 * w or 2 * bh > h / 3 or not _stands_alone(sat, (x, y, bw, bh)):
             continue
-        if 2 * min(bw, bh) <= median_px // 2:
-            # Thin or small: the median erases it and follows the cloud behind it best.
-            if med is None:
-                med = _half_res_median(gray, median_px)
-            x0, y0, x1, y1 = 2 * x, 2 * y, min(w, 2 * (x + bw)), min(h, 2 * (y + bh))
-            mean[y0:y1, x0:x1] = med[y0:y1, x0:x1]
-        else:
-            x0, y0, x1, y1 = 2 * x, 2 * y, min(w, 2 * (x + bw)), min(h, 2 * (y + bh))
-            comp = cv2.resize(
-                (labels[y : y + bh, x : x + bw] == i).astype(np.uint8),
-                (x1 - x0, y1 - y0),
-                interpolation=cv2.INTER_NEAREST,
-            )
-            # The object's own edge pixels (not the joined halo around them).
-            _inpaint_object(mean, gray, (comp > 0) & (texture[y0:y1, x0:x1] > 0), (x0, y0))
+        x0, y0, x1, y1 = 2 * x, 2 * y, min(w, 2 * (x + bw)), min(h, 2 * (y + bh))
+        comp = cv2.resize(
+            (labels[y : y + bh, x : x + bw] == i).astype(np.uint8),
+            (x1 - x0, y1 - y0),
+            interpolation=cv2.INTER_NEAREST,
+        )
+        # The object's own edge pixels (not the joined halo around them).
+        _inpaint_object(mean, gray, (comp > 0) & (texture[y0:y1, x0:x1] > 0), (x0, y0))
     return BackgroundModel(mean, sigma, 0, gradient_magnitude(mean))
 
 
@@ -222,14 +214,6 @@ def _inpaint_object(
     patch = cv2.inpaint(gray[y0:y1, x0:x1], mask, INIT_INPAINT_RADIUS_PX, cv2.INPAINT_TELEA)
     sel = mask > 0
     mean[y0:y1, x0:x1][sel] = patch[sel].astype(np.float32)
-
-
-def _half_res_median(gray: U8Array, median_px: int) -> F32Array:
-    """(H, W) float32 median of the frame over a median_px window (taken at half size)."""
-    k = max(3, (median_px // 2) | 1)
-    small = cv2.resize(gray, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
-    med = cv2.resize(cv2.medianBlur(small, k), (gray.shape[1], gray.shape[0]))
-    return np.asarray(med, dtype=np.float32)
 
 
 def _stands_alone(sat: npt.NDArray[np.int32], xywh: tuple[int, int, int, int]) -> bool:

@@ -66,6 +66,10 @@ TRIM_MIN_BAND_PX = 3.0
 TRIM_FROM_PLATEAU = 0.45
 TRIM_FROM = 0.75
 TRIM_FRACTION = 0.2
+# _taper_edge: the stretch inside the area window over which the plateau's slope is fitted
+# (pixels; 0 = flat plateau), and the largest fall it may show over that stretch (fraction).
+TAPER_WINDOW_PX = 6.0
+TAPER_MAX_FALL = 0.5
 # Sampling step along and across the wing, pixels.
 STEP_PX = 0.5
 # Floor on the span sigma: what the model cannot know (PSF asymmetry, compression).
@@ -155,12 +159,15 @@ def refine_tip(
         plat = (s < lo - 1e-9) & (s >= lo - PLATEAU_PX - 1e-9)
         if int(tail.sum()) < 2 or int(plat.sum()) < 3:
             break
-        plateau = float(np.median(profile[plat]))
         p_new = float(np.median(profile[plat]))
         if not p_new > 0:
             break
         first = float(s[tail][0])
-        e_new = first - 0.5 * STEP_PX + STEP_PX * float(profile[tail].sum()) / p_new
+        start = first - 0.5 * STEP_PX
+        area = STEP_PX * float(profile[tail].sum())
+        e_new = start + area / p_new
+        if TAPER_WINDOW_PX > 0:
+            e_new = _taper_edge(s, profile, start, area, e_new)
         if not -inner_px <= e_new <= OUTER_SAMPLES + 0.5:
             break
         s_tip, plateau, s0 = e_new, p_new, first - 0.5 * STEP_PX
@@ -179,6 +186,36 @@ def refine_tip(
     sigma_s = math.hypot(sigma_s, rel_plateau * (s_tip - s0))
     uv = crude_uv + s_tip * outward + t_c * normal
     return TipEstimate(np.asarray(uv, dtype=np.float64), float(sigma_s), float(snr))
+
+
+def _taper_edge(
+    s: FloatArray, profile: FloatArray, start: float, area: float, flat_edge: float
+) -> float:
+    """Edge of a tapering wing: the area method with the plateau a line, not a constant.
+
+    A wing that thins towards its tip has a profile p(s) that falls inside the tip; the
+    plateau taken just inside the window is then higher than the wing's level at the edge,
+    and the flat area method puts the edge short by about 6 k / (p + 4 k) (k: the fall per
+    pixel). Here the plateau is the least-squares line P(s) = p0 + b (s - start) over the
+    TAPER_WINDOW_PX inside the window's start, and the edge E solves
+
+        area = integral from start to E of P(s) ds = p0 x + b x^2 / 2,   x = E - start.
+
+    The slope only counts when it falls outward, by no more than TAPER_MAX_FALL of p0 over
+    the window; otherwise (or when the line is not above zero) the flat edge is kept.
+    """
+    win = (s < start) & (s >= start - TAPER_WINDOW_PX - 1e-9)
+    if int(win.sum()) < 4:
+        return flat_edge
+    x = s[win] - start
+    b, p0 = (float(v) for v in np.polyfit(x, profile[win], 1))
+    if not (p0 > 0 and b < 0):
+        return flat_edge
+    b = max(b, -TAPER_MAX_FALL * p0 / TAPER_WINDOW_PX)
+    disc = p0 * p0 + 2.0 * b * area
+    if not disc >= 0:
+        return flat_edge
+    return start + (-p0 + math.sqrt(disc)) / b
 
 
 def _edge_from_area(ps: FloatArray, pv: FloatArray, s0: float, area: float) -> tuple[float, float]:
