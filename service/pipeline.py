@@ -63,10 +63,6 @@ from service.vision.target import (
 )
 from service.vision.wingtips import measure_wingtips
 
-# keep_fill="aircraft": the region kept for the aircraft is this much longer than the span
-# its track implies, so that a track's span short by some percent does not leave the tips to
-# be absorbed (and the span shrink further).
-REGION_SPAN_SCALE = 1.0
 # Refined span vs the blob's binary span: beyond this ratio the refinement ran off the wing.
 MAX_SPAN_REFINE_RATIO = 1.4
 
@@ -244,7 +240,7 @@ def _track_region(
         n = float(np.hypot(e[0], e[1]))
         if n > 1.0:
             axis = e / n
-    return aircraft_region(keep, uv, axis, REGION_SPAN_SCALE * span)
+    return aircraft_region(keep, uv, axis, span)
 
 
 def _expectation(

@@ -33,6 +33,11 @@ PLAIN_SKY_DENSITY = 0.03
 # Smallest residual (grey levels) that marks an object to erase from the first background
 # (and, in init_background_objects, the smallest fine-texture residual of an object's edge).
 INIT_MIN_RESIDUAL = 6.0
+# An object to erase has an edge sharper than this (fine texture, grey levels and noise
+# sigmas): measured on rendered frames, an aircraft at 600-2400 m shows 35-47, the crisp bits
+# of cloud that pass the other tests 7-12.
+INIT_OBJECT_PEAK_DN = 16.0
+INIT_OBJECT_PEAK_K_SIGMA = 8.0
 # Gap (half-size pixels) joined between the edge pixels of one object.
 INIT_JOIN_PX = 3
 # An object stands alone when the ring around its box (half-size pixels wide, at least) holds
@@ -40,6 +45,8 @@ INIT_JOIN_PX = 3
 # and INIT_RING_K_SIGMA noise; measured on rendered frames: open sky 0-0.01, soft cloud
 # 0.02-0.05, tree tops ~0.07, grass ~0.1).
 INIT_RING_PX = 8
+# Gap (half-size pixels) joined between the ground's texture pixels when its top is sought.
+INIT_GROUND_JOIN_PX = 5
 INIT_RING_DENSITY = 0.02
 INIT_RING_RESIDUAL = 3.0
 INIT_RING_K_SIGMA = 3.0
@@ -144,8 +151,10 @@ def init_background_objects(
     edges, which soft clouds have little of and grass and trees have everywhere. The
     fine-texture pixels, joined over INIT_JOIN_PX (half size), form components. One is an
     object in the sky when it touches no image border (the ground does), is at most half the
-    frame wide and a third of it tall, and the ring around it holds little texture
-    (_stands_alone: open sky, not the tree line, grass or a textured cloud). Each object's own
+    frame wide and a third of it tall, the ring around it holds little texture
+    (_stands_alone: open sky, not the tree line, grass or a textured cloud), it lies
+    above the horizon (_ground_top; a runway marking is plain-bordered too), and one of its
+    edges is sharper than INIT_OBJECT_PEAK_DN (and INIT_OBJECT_PEAK_K_SIGMA noise). Its own
     edge pixels, closed and with their holes filled, are inpainted from the sky around them
     (_inpaint_object); every other pixel keeps the frame's value. median_px is not used (the
     signature is init_background's).
@@ -167,12 +176,17 @@ def init_background_objects(
     weak = np.abs(fine) > max(INIT_RING_K_SIGMA * sigma, INIT_RING_RESIDUAL)
     raw = cv2.resize(weak.astype(np.uint8), (w // 2, h // 2), interpolation=cv2.INTER_NEAREST)
     sat = np.asarray(cv2.integral(raw), dtype=np.int32)
+    ground_top = _ground_top(np.asarray(raw, dtype=np.uint8))
+    peak = max(INIT_OBJECT_PEAK_K_SIGMA * sigma, INIT_OBJECT_PEAK_DN)
     for i in range(1, n):
         x, y, bw, bh = (int(stats[i, j]) for j in range(4))
         if x <= 0 or y <= 0 or x + bw >= w // 2 or y + bh >= h // 2:
             continue  # touches the border: ground, or an object partly outside the frame
         if 2 * bw > 0.5 * w or 2 * bh > h / 3 or not _stands_alone(sat, (x, y, bw, bh)):
             continue
+        lo, hi = max(0, x - INIT_RING_PX), min(w // 2, x + bw + INIT_RING_PX)
+        if y + bh + INIT_RING_PX > int(ground_top[lo:hi].min()):
+            continue  # on or below the horizon: a runway marking, a vehicle, a tree top
         x0, y0, x1, y1 = 2 * x, 2 * y, min(w, 2 * (x + bw)), min(h, 2 * (y + bh))
         comp = cv2.resize(
             (labels[y : y + bh, x : x + bw] == i).astype(np.uint8),
@@ -180,7 +194,10 @@ def init_background_objects(
             interpolation=cv2.INTER_NEAREST,
         )
         # The object's own edge pixels (not the joined halo around them).
-        _inpaint_object(mean, gray, (comp > 0) & (texture[y0:y1, x0:x1] > 0), (x0, y0))
+        edges = (comp > 0) & (texture[y0:y1, x0:x1] > 0)
+        if not np.any(np.abs(fine[y0:y1, x0:x1][edges]) > peak):
+            continue  # a crisp bit of cloud: erasing it would only leave a residual
+        _inpaint_object(mean, gray, edges, (x0, y0))
     return BackgroundModel(mean, sigma, 0, gradient_magnitude(mean))
 
 
@@ -214,6 +231,24 @@ def _inpaint_object(
     patch = cv2.inpaint(gray[y0:y1, x0:x1], mask, INIT_INPAINT_RADIUS_PX, cv2.INPAINT_TELEA)
     sel = mask > 0
     mean[y0:y1, x0:x1][sel] = patch[sel].astype(np.float32)
+
+
+def _ground_top(texture_half: npt.NDArray[np.uint8]) -> npt.NDArray[np.int64]:
+    """(w,) first row of the ground in each column of a half-size texture mask, h if none.
+
+    The ground is what the texture components (joined over INIT_GROUND_JOIN_PX) that touch
+    the left, right or bottom border cover; its top edge is the horizon (the tree line, the
+    far edge of the grass). Textured clouds touching a side border count too, which only
+    makes the test stricter there.
+    """
+    hh = texture_half.shape[0]
+    k = np.ones((INIT_GROUND_JOIN_PX, INIT_GROUND_JOIN_PX), np.uint8)
+    joined = cv2.dilate(texture_half, k)
+    _, labels = cv2.connectedComponents(joined, connectivity=8)
+    edge = np.concatenate([labels[-1, :], labels[:, 0], labels[:, -1]])
+    ground = np.isin(labels, np.unique(edge[edge > 0]))
+    top = np.where(ground.any(axis=0), ground.argmax(axis=0), hh)
+    return np.asarray(top, dtype=np.int64)
 
 
 def _stands_alone(sat: npt.NDArray[np.int32], xywh: tuple[int, int, int, int]) -> bool:
