@@ -15,6 +15,7 @@ approach hardly moves in the image. Two measures keep the aircraft out of it:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -146,9 +147,10 @@ def init_background_objects(
     An aircraft already in view at start (at close range it hardly moves, and it may be
     larger than any median window) must not be part of the first background, or the first
     differences show nothing of it; and a fill that leaves the cloud behind it wrong puts
-    residuals next to its wing tips. Objects are found by their fine texture
-    (|frame - 5x5 median| > k_sigma noise, at least INIT_MIN_RESIDUAL grey levels): sharp
-    edges, which soft clouds have little of and grass and trees have everywhere. The
+    residuals next to its wing tips. Objects are found by their sharp edges: fine texture
+    |frame - 5x5 median| or gradient magnitude (grey levels per pixel) above k_sigma noise
+    and INIT_MIN_RESIDUAL, which soft clouds have little of and grass and trees have
+    everywhere. The
     fine-texture pixels, joined over INIT_JOIN_PX (half size), form components. One is an
     object in the sky when it touches no image border (the ground does), is at most half the
     frame wide and a third of it tall, the ring around it holds little texture
@@ -164,7 +166,13 @@ def init_background_objects(
     frame = gray.astype(np.float32)
     fine = frame - cv2.medianBlur(gray, 5).astype(np.float32)
     sigma = robust_noise_sigma(fine)
-    texture = (np.abs(fine) > max(k_sigma * sigma, INIT_MIN_RESIDUAL)).astype(np.uint8)
+    # Straight edges survive the 5x5 median (a thick wing at close range shows none there):
+    # the gradient finds them.
+    gx = cv2.Sobel(frame, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(frame, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    grad = np.asarray(cv2.magnitude(gx, gy), dtype=np.float32)
+    sharp = np.maximum(np.abs(fine), grad)  # (H, W) grey levels (per pixel)
+    texture = (sharp > max(k_sigma * sigma, INIT_MIN_RESIDUAL)).astype(np.uint8)
     # Half resolution: joining and labelling cost a quarter, and boxes need no finer grid.
     small = cv2.resize(texture, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
     join = np.ones((INIT_JOIN_PX, INIT_JOIN_PX), np.uint8)
@@ -195,10 +203,11 @@ def init_background_objects(
         )
         # The object's own edge pixels (not the joined halo around them).
         edges = (comp > 0) & (texture[y0:y1, x0:x1] > 0)
-        if not np.any(np.abs(fine[y0:y1, x0:x1][edges]) > peak):
+        if not np.any(sharp[y0:y1, x0:x1][edges] > peak):
             continue  # a crisp bit of cloud: erasing it would only leave a residual
         _inpaint_object(mean, gray, edges, (x0, y0))
-    return BackgroundModel(mean, sigma, 0, gradient_magnitude(mean))
+    # The background is one noisy frame: the next differences carry the noise of two frames.
+    return BackgroundModel(mean, math.sqrt(2.0) * sigma, 0, gradient_magnitude(mean))
 
 
 def _inpaint_object(

@@ -56,11 +56,13 @@ MAX_HALF_WIDTH_PX = 15
 CROSS_FRACTION = 0.15
 CROSS_CORE_PX = 3.0
 CROSS_MARGIN_PX = 3.0
-# _trim_crude_tips (spans of TRIM_MIN_SPAN_PX and more): the band across the wing line (a
+# _strong_ends / _trim_crude_tips (spans of TRIM_MIN_SPAN_PX and more): the contrast of a
+# strong pixel (fraction of the blob's 90th percentile), the band across the wing line (a
 # fraction of the span, at least TRIM_MIN_BAND_PX to either side), where along the half span
 # the wing's level is taken and from where its end is sought, and the fraction of that level
 # below which the wing has ended.
 TRIM_MIN_SPAN_PX = 30.0
+STRONG_FRACTION = 0.25
 TRIM_BAND = 0.05
 TRIM_MIN_BAND_PX = 3.0
 TRIM_FROM_PLATEAU = 0.45
@@ -282,6 +284,41 @@ def _profile_half_width(  # noqa: PLR0917 - the patch, the tip and its frame
     return int(min(mask_half_px, max(3, math.ceil(extent + CROSS_MARGIN_PX))))
 
 
+def _strong_ends(
+    diff: F32Array, origin_xy: tuple[int, int], cand: Candidate, tips: FloatArray
+) -> FloatArray:
+    """(2, 2) the candidate's end points along its axis, from its strong pixels only.
+
+    Faint pixels (noise or a residual linked to the blob) at the extremes tilt the crude
+    wing line and lengthen it; the pixels of at least STRONG_FRACTION of the blob's 90th
+    percentile contrast are the aircraft. Their axis is the principal one, re-derived from
+    its two ends (dihedral bends the principal axis); tips is returned when too few.
+    """
+    ox, oy = origin_xy
+    pix = cand.pixels_uv
+    iu = np.clip(pix[:, 0].astype(np.intp) - ox, 0, diff.shape[1] - 1)
+    iv = np.clip(pix[:, 1].astype(np.intp) - oy, 0, diff.shape[0] - 1)
+    a = np.abs(diff[iv, iu])
+    strong = pix[a >= STRONG_FRACTION * float(np.percentile(a, 90))]
+    if len(strong) < 8:
+        return tips
+    d = strong - strong.mean(axis=0)
+    w, v = np.linalg.eigh(d.T @ d)
+    axis = v[:, int(np.argmax(w))]
+    for _ in range(2):
+        proj = d @ axis
+        ends = np.array([strong[proj <= proj.min() + 0.5].mean(axis=0),
+                         strong[proj >= proj.max() - 0.5].mean(axis=0)])  # fmt: skip
+        e = ends[1] - ends[0]
+        n_e = float(np.hypot(e[0], e[1]))
+        if not n_e > 1.0:
+            return tips
+        axis = e / n_e
+    if ends[0, 0] > ends[1, 0]:
+        ends = ends[::-1].copy()
+    return np.asarray(ends, dtype=np.float64)
+
+
 def _trim_crude_tips(diff: F32Array, origin_xy: tuple[int, int], tips: FloatArray) -> FloatArray:
     """(2, 2) crude tips pulled in to where the wing itself ends along the tip-to-tip line.
 
@@ -340,7 +377,7 @@ def measure_wingtips(
     """
     tips = cand.crude_tips_uv.copy()
     if cand.span_px >= TRIM_MIN_SPAN_PX:
-        tips = _trim_crude_tips(diff, origin_xy, tips)
+        tips = _trim_crude_tips(diff, origin_xy, _strong_ends(diff, origin_xy, cand, tips))
     est: tuple[TipEstimate, TipEstimate] | None = None
     for _ in range(iterations):
         e = tips[1] - tips[0]
