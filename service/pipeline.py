@@ -63,6 +63,8 @@ from service.vision.target import (
 )
 from service.vision.wingtips import measure_wingtips
 
+# keep_fill="aircraft" keeps only the aircraft's shape from this span (pixels) up.
+REGION_MIN_SPAN_PX = 28.0
 # Refined span vs the blob's binary span: beyond this ratio the refinement ran off the wing.
 MAX_SPAN_REFINE_RATIO = 1.4
 
@@ -228,12 +230,15 @@ def _track_box(
 
 def _track_region(
     state: ChainState, track: TrackState, keep: BoxXYXY, meas: WingspanMeasurement | None
-) -> npt.NDArray[np.bool_]:
+) -> npt.NDArray[np.bool_] | None:
     """Where the tracked aircraft can be inside its keep box (keep_fill="aircraft"): its
     shape around the track's position and span, along this frame's measured wing line (or
-    level without a measurement)."""
+    level without a measurement). None below REGION_MIN_SPAN_PX: a small target keeps its
+    whole box (Coons fill), as the far-range chain was tuned with."""
     uv = project_points(state.cam, track.x[:3].reshape(1, 3))[0]
     span = state.cam.fx * state.cfg.wingspan_m / float(np.linalg.norm(track.x[:3]))
+    if span < REGION_MIN_SPAN_PX:
+        return None
     axis = np.array([1.0, 0.0])
     if meas is not None:
         e = meas.tips_uv[1] - meas.tips_uv[0]
@@ -491,7 +496,8 @@ def _maybe_update_background(
     alpha = min(1.0, 1.0 - (1.0 - min(cfg.bg_alpha_per_s * dt, 1.0)) ** n)
     gray = to_gray(frame.image)
     boxes = () if keep is None or region is not None else (keep,)
-    new = update_background(bg, gray, alpha, boxes, cfg.keep_fill)
+    fill = "coons" if cfg.keep_fill == "aircraft" else cfg.keep_fill
+    new = update_background(bg, gray, alpha, boxes, fill)
     if keep is not None and region is not None:
         new = keep_region(new, bg, gray, keep, region)
     # Noise from a 4x sub-sample (the estimator sub-samples anyway): a fraction of the cost.

@@ -152,11 +152,13 @@ def init_background_objects(
     and INIT_MIN_RESIDUAL, which soft clouds have little of and grass and trees have
     everywhere. The
     fine-texture pixels, joined over INIT_JOIN_PX (half size), form components. One is an
-    object in the sky when it touches no image border (the ground does), is at most half the
+    object in the sky when it keeps INIT_RING_PX (half size) from every image border (the
+    ground touches one, and a ring around the object must fit in the frame), is at most half the
     frame wide and a third of it tall, the ring around it holds little texture
     (_stands_alone: open sky, not the tree line, grass or a textured cloud), it lies
     above the horizon (_ground_top; a runway marking is plain-bordered too), and one of its
-    edges is sharper than INIT_OBJECT_PEAK_DN (and INIT_OBJECT_PEAK_K_SIGMA noise). Its own
+    edges is sharper than INIT_OBJECT_PEAK_DN (and INIT_OBJECT_PEAK_K_SIGMA noise) in the fine
+    texture (a crisp bit of cloud has a steep gradient there too, but not a fine peak). Its own
     edge pixels, closed and with their holes filled, are inpainted from the sky around them
     (_inpaint_object); every other pixel keeps the frame's value. median_px is not used (the
     signature is init_background's).
@@ -188,8 +190,9 @@ def init_background_objects(
     peak = max(INIT_OBJECT_PEAK_K_SIGMA * sigma, INIT_OBJECT_PEAK_DN)
     for i in range(1, n):
         x, y, bw, bh = (int(stats[i, j]) for j in range(4))
-        if x <= 0 or y <= 0 or x + bw >= w // 2 or y + bh >= h // 2:
-            continue  # touches the border: ground, or an object partly outside the frame
+        r = INIT_RING_PX
+        if x < r or y < r or x + bw > w // 2 - r or y + bh > h // 2 - r:
+            continue  # at the border: ground, or an object partly outside the frame
         if 2 * bw > 0.5 * w or 2 * bh > h / 3 or not _stands_alone(sat, (x, y, bw, bh)):
             continue
         lo, hi = max(0, x - INIT_RING_PX), min(w // 2, x + bw + INIT_RING_PX)
@@ -203,7 +206,7 @@ def init_background_objects(
         )
         # The object's own edge pixels (not the joined halo around them).
         edges = (comp > 0) & (texture[y0:y1, x0:x1] > 0)
-        if not np.any(sharp[y0:y1, x0:x1][edges] > peak):
+        if not np.any(np.abs(fine[y0:y1, x0:x1][edges]) > peak):
             continue  # a crisp bit of cloud: erasing it would only leave a residual
         _inpaint_object(mean, gray, edges, (x0, y0))
     # The background is one noisy frame: the next differences carry the noise of two frames.
