@@ -39,12 +39,11 @@ from service.tracking.integrity import (
 from service.tracking.integrity import apply as apply_integrity
 from service.tracking.output import CameraFix, TrackOutput, TrackStatus, WingspanMeasurement
 from service.tracking.tracker import TrackStage, TrackState
+from service.vision.aircraft_region import aircraft_region, keep_region
 from service.vision.background import (
     BackgroundModel,
     BoxXYXY,
-    aircraft_region,
     init_background,
-    keep_region,
     to_gray,
     update_background,
 )
@@ -54,6 +53,7 @@ from service.vision.foreground import (
     foreground_mask,
     robust_noise_sigma,
 )
+from service.vision.sky_objects import init_background_objects
 from service.vision.target import (
     Candidate,
     Expectation,
@@ -90,11 +90,11 @@ class ChainConfig:
     service.vision.wingtips leaves; residual scatter ~0.35-0.5 px at high tip contrast on
     rendered mp4v video);
     reinit_after_s: without a confirmed track for this long, the background is re-initialised;
-    init_objects: (re-)initialise with service.vision.background.init_background_objects
+    init_objects: (re-)initialise with service.vision.sky_objects.init_background_objects
     (erases an aircraft of any size, also in front of clouds); keep_fill: how the
-    target's box is filled at each background update ("coons", "delta" or "freeze", see
-    update_background; "aircraft": only the aircraft's shape in it keeps the old background,
-    see service.vision.background.keep_region);
+    target's box is filled at each background update ("coons" or "freeze", see
+    update_background; "aircraft": from REGION_MIN_SPAN_PX only the aircraft's shape in it
+    keeps the old background, see service.vision.aircraft_region);
     tracker_gate_hits: fixes a track needs before the search is confined to its gate (until
     then every tentative_full_every-th frame searches the whole frame, and afterwards every
     confirmed_full_every-th; 0 = never); consistency_fixes / consistency_window_s /
@@ -375,7 +375,11 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
         # A distant aircraft on a straight-in approach hardly moves, so a temporal background
         # absorbs it; re-initialising (compact objects erased from plain sky) finds it again.
         gray = to_gray(frame.image)
-        bg = init_background(gray, cfg.init_median_px, objects=cfg.init_objects)
+        bg = (
+            init_background_objects(gray)
+            if cfg.init_objects
+            else init_background(gray, cfg.init_median_px)
+        )
         unconfirmed_since = t_s
 
     track = state.track

@@ -8,13 +8,9 @@ from calibration.camera_file import CameraIntrinsics
 from service.frame import Frame
 from service.geometry.wingspan_range import project_wing_tips
 from service.pipeline import ChainConfig, initial_state, step
-from service.vision.background import (
-    BackgroundModel,
-    aircraft_region,
-    init_background_objects,
-    keep_region,
-    update_background,
-)
+from service.vision.aircraft_region import aircraft_region, keep_region
+from service.vision.background import BackgroundModel, update_background
+from service.vision.sky_objects import init_background_objects
 from tests.unit.vision.synthetic import coverage_image, sky_with_aircraft
 
 CAM = CameraIntrinsics.from_fov(1280, 720, 20.0)
