@@ -56,6 +56,7 @@ from service.vision.target import (
     Candidate,
     Expectation,
     find_candidates,
+    fuselage_ratio,
     score_candidate,
     select_target,
 )
@@ -67,6 +68,8 @@ MAX_SPAN_REFINE_RATIO = 1.4
 # span this far (relative) from the guess is measured again with the new span as the guess.
 LINE_AXIS_MIN_ASPECT = 3.0
 LINE_REGUESS = 0.15
+# Most fixes kept for the evidence of motion (3 s at 30 fps).
+MAX_MOTION_FIXES = 90
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,7 +113,14 @@ class ChainConfig:
     line_span_floor_px: 1-sigma span error that does not average out over frames, of the mask
     and of the line method (measured on rendered mp4v approaches: median span errors of
     -0.6 to -1.0 px at 300-800 m, -1.0 to -2.3 px at 1-2 km), reported along the line of
-    sight as span_floor / span (the protection level then keeps an unsure far track invalid).
+    sight as span_floor / span (the protection level then keeps an unsure far track invalid);
+    motion_window_s / motion_min_fixes / motion_min_span_s / motion_k: the evidence of motion
+    (`_moving`): a straight-line fit over the fixes of the last motion_window_s (at least
+    motion_min_fixes of them spanning motion_min_span_s) must show a speed motion_k sigma
+    above the monitor's min_speed_mps; min_fuselage_ratio: a measurement is an aircraft only
+    if the contrast summed across the wing peaks between the tips by this factor over the
+    wing's (service.vision.target.fuselage_ratio; measured 3-14 on rendered aircraft within
+    2.5 km, median 1.6 on the cloud features the chain had measured).
     """
 
     wingspan_m: float
@@ -144,7 +154,7 @@ class ChainConfig:
     consistency_fixes: int = 15
     consistency_window_s: float = 2.5
     consistency_min_fixes: int = 7
-    max_range_scatter: float = 0.05
+    max_range_scatter: float = 0.03
     tracker: TrackStage = field(default_factory=ApproachFilter)
     # The chain requires positive evidence of flight: a still cloud feature whose fixes
     # agree with each other is never valid (issue 4).
@@ -157,6 +167,11 @@ class ChainConfig:
     line_span_px: float = 28.0
     span_floor_px: float = 0.3
     line_span_floor_px: float = 1.2
+    motion_window_s: float = 3.0
+    motion_min_fixes: int = 5
+    motion_min_span_s: float = 0.5
+    motion_k: float = 2.0
+    min_fuselage_ratio: float = 2.5
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.wingspan_m) and self.wingspan_m > 0):
@@ -174,7 +189,8 @@ class ChainState:
     relative range residuals against the track, (t_s, residual) (the consistency test of
     `valid`); guard:
     the frozen-frame detector; last_out: the previous output (repeated, invalid, for a
-    frozen frame).
+    frozen frame); recent_fixes: the track's fixes (t_s, x_m, y_m, z_m) of the last
+    motion_window_s (the evidence of motion).
     """
 
     cam: CameraIntrinsics
@@ -188,6 +204,7 @@ class ChainState:
     range_residuals: tuple[tuple[float, float], ...] = ()
     guard: FrameGuard = field(default_factory=FrameGuard)
     last_out: TrackOutput | None = None
+    recent_fixes: tuple[tuple[float, float, float, float], ...] = ()
 
 
 def initial_state(cam: CameraIntrinsics, cfg: ChainConfig) -> ChainState:
@@ -332,6 +349,9 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
             meas = None
     if meas is None or meas.quality < cfg.min_quality:
         return target, None, noise, None
+    if fuselage_ratio(diff, (x0, y0), meas.tips_uv, sigma) < cfg.min_fuselage_ratio:
+        # A uniform line (a cloud edge): no fuselage stands out between the tips.
+        return target, None, noise, None
     tips = meas.tips_uv
     m = cfg.edge_margin_px
     if np.any(tips < m) or np.any(tips[:, 0] > w - 1 - m) or np.any(tips[:, 1] > h - 1 - m):
@@ -463,14 +483,61 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
         range_floor_frac=_range_floor_frac(state, new_track),
     )
     out = apply_integrity(out, new_track, icfg)
-    out = replace(out, valid=out.valid and consistent)
+    restarted = switch or new_track is not track
+    fixes = _recent_fixes(state, new_track, fix, restarted=restarted)
+    out = replace(out, valid=out.valid and consistent and _moving(fixes, cfg))
     if new_track is not None and new_track.status == TrackStatus.CONFIRMED:
         unconfirmed_since = None
     new_state = ChainState(
         state.cam, cfg, bg, new_track, t_s, keep, state.frames + 1, unconfirmed_since, scatter,
-        guard, out,
+        guard, out, fixes,
     )  # fmt: skip
     return new_state, out
+
+
+def _recent_fixes(
+    state: ChainState, track: TrackState | None, fix: CameraFix | None, *, restarted: bool
+) -> tuple[tuple[float, float, float, float], ...]:
+    """The track's recent fixes (t_s, x_m, y_m, z_m), newest last, none older than
+    motion_window_s (the evidence of motion, `_moving`)."""
+    if track is None:
+        return ()
+    cfg = state.cfg
+    hist = () if restarted and track.hits <= 1 else state.recent_fixes
+    if fix is not None:
+        x, y, z = (float(v) for v in fix.pos_cam_m)
+        hist = (*hist, (fix.t_s, x, y, z))
+    t_now = track.t_s
+    return tuple(h for h in hist if t_now - h[0] <= cfg.motion_window_s)[-MAX_MOTION_FIXES:]
+
+
+def _moving(fixes: tuple[tuple[float, float, float, float], ...], cfg: ChainConfig) -> bool:
+    """Evidence of flight from the fixes themselves, not from the filter's model.
+
+    A straight-line fit p(t) = a + v t per axis over the recent fixes; v's 1-sigma from the
+    fit's residuals. Valid only while |v| - motion_k sigma_v (along v) >= the monitor's
+    min_speed_mps. A cloud feature whose measured range jitters by a few percent has no
+    trend: its fitted speed stays within its own noise, however confident the filter's
+    approach model makes the track's velocity look. The filter's own evidence rule
+    (service.tracking.integrity) still applies as well.
+    """
+    if len(fixes) < cfg.motion_min_fixes:
+        return False
+    a = np.asarray(fixes, dtype=np.float64)  # (n, 4)
+    t = a[:, 0] - a[:, 0].mean()
+    stt = float(t @ t)
+    if not (a[-1, 0] - a[0, 0] >= cfg.motion_min_span_s and stt > 0):
+        return False
+    p = a[:, 1:] - a[:, 1:].mean(axis=0)
+    v = (t @ p) / stt  # (3,)
+    resid = p - np.outer(t, v)
+    var_v = (resid * resid).sum(axis=0) / max(len(t) - 2, 1) / stt  # (3,)
+    speed = float(np.linalg.norm(v))
+    if not (math.isfinite(speed) and speed > 0):
+        return False
+    u = v / speed
+    sigma = math.sqrt(float(u * u @ var_v))
+    return speed - cfg.motion_k * sigma >= cfg.integrity.min_speed_mps
 
 
 def _range_floor_frac(state: ChainState, track: TrackState | None) -> float:

@@ -208,3 +208,53 @@ def select_target(
         if s is not None and s > best_score:
             best, best_score = c, s
     return best
+
+
+# Fuselage test: across-integrated contrast near the tips' midpoint vs along the wing.
+FUSELAGE_SEARCH_FRAC = 0.2  # the fuselage may sit this far (fraction of span) off the midpoint
+FUSELAGE_MIN_RATIO = 1.5
+
+
+def fuselage_ratio(
+    diff: npt.NDArray[np.float32],
+    origin_xy: tuple[int, int],
+    tips_uv: FloatArray,
+    noise_sigma: float,
+) -> float:
+    """How much the middle of a measured wing stands out from the wing itself.
+
+    An aircraft's fuselage is several times thicker than its wing, so the contrast summed
+    across the wing axis peaks between the tips (within FUSELAGE_SEARCH_FRAC of the span of
+    the midpoint: a crab moves it); a cloud edge or a contrail is a uniform line. Returns
+    peak / (wing level + 2 noise) of the across-summed |diff| profile (ratio >=
+    FUSELAGE_MIN_RATIO for an aircraft); 0 when the profile cannot be taken.
+    """
+    e = tips_uv[1] - tips_uv[0]
+    span = float(np.hypot(e[0], e[1]))
+    if not span >= 4.0:
+        return 0.0
+    axis = e / span
+    normal = np.array([-axis[1], axis[0]])
+    half_t = max(3.0, 0.15 * span)
+    s = np.arange(0.0, span + 1e-9, 0.5)
+    t = np.arange(-half_t, half_t + 1e-9, 0.5)
+    grid = tips_uv[0][None, None, :] + s[:, None, None] * axis + t[None, :, None] * normal
+    ox, oy = origin_xy
+    samples = cv2.remap(
+        diff,
+        (grid[..., 0] - ox).astype(np.float32),
+        (grid[..., 1] - oy).astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0.0,
+    )
+    prof = np.abs(np.asarray(samples, dtype=np.float64)).sum(axis=1) * 0.5  # (n_s,)
+    k = max(1, round(0.05 * span / 0.5))
+    prof = np.convolve(prof, np.ones(k) / k, mode="same")
+    x = s / span - 0.5
+    middle = np.abs(x) <= FUSELAGE_SEARCH_FRAC
+    wing = (np.abs(x) >= 0.25) & (np.abs(x) <= 0.4)
+    if not (np.any(middle) and np.any(wing)):
+        return 0.0
+    noise = noise_sigma * math.sqrt(len(t) * 0.5) * math.sqrt(0.5 / max(k * 0.5, 0.5))
+    return float(prof[middle].max() / (float(np.median(prof[wing])) + 2.0 * noise))

@@ -41,8 +41,8 @@ Approach = tuple[ChainState, list[TrackOutput], list[float]]
 def approach() -> Approach:
     rng = np.random.default_rng(2)
     # Irregular timestamps (a live camera): the filter must use them, not frame counts.
-    times = [float(t) for t in np.cumsum(np.r_[0.0, rng.uniform(0.025, 0.045, 39)])]
-    frames = _sequence(times, [i >= 2 for i in range(40)])
+    times = [float(t) for t in np.cumsum(np.r_[0.0, rng.uniform(0.025, 0.045, 59)])]
+    frames = _sequence(times, [i >= 2 for i in range(60)])
     state, outs = _run(frames)
     return state, outs, times
 
