@@ -380,6 +380,12 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
             meas = None
     if meas is None or meas.quality < cfg.min_quality:
         return target, None, noise, None
+    if expect is not None and not (
+        1.0 / expect.max_span_ratio <= meas.span_px / expect.span_px <= expect.max_span_ratio
+    ):
+        # The tips ran far from the predicted span (onto a cloud edge beside a far wing, or
+        # short of a wing cut by compression): not this frame's measurement of the aircraft.
+        return target, None, noise, None
     if fuselage_ratio(diff, (x0, y0), meas.tips_uv, sigma) < cfg.min_fuselage_ratio:
         # A uniform line (a cloud edge): no fuselage stands out between the tips.
         return target, None, noise, None

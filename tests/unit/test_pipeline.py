@@ -121,3 +121,25 @@ def test_config_rejects_bad_wingspan() -> None:
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="wingspan_m"):
             ChainConfig(wingspan_m=bad)
+
+
+def test_span_far_from_the_prediction_is_no_fix(approach: Approach) -> None:
+    # Same bearing, half the range: the span doubles from one frame to the next, which no
+    # aircraft does (a cloud edge joined to a wing looks like that). Not used as a fix.
+    state, _, times = approach
+    rng = np.random.default_rng(12)
+    t = times[-1] + 0.033
+    frame = Frame(sky_with_aircraft(CAM, _pos(t), B, rng=rng, noise_sigma=1.0), t, 9_999)
+    state, _ = step(state, frame)
+    # a gated frame (not one of the periodic whole-frame searches, which may switch targets)
+    assert state.frames % state.cfg.confirmed_full_every != 0
+    assert state.track is not None and state.track.status == TrackStatus.CONFIRMED
+    t += 0.033
+    near = 0.5 * _pos(t)
+    frame = Frame(sky_with_aircraft(CAM, near, B, rng=rng, noise_sigma=1.0), t, 10_000)
+    _, out = step(state, frame)
+    assert out.fix is None
+    # the same frame with the aircraft where predicted is measured
+    frame = Frame(sky_with_aircraft(CAM, _pos(t), B, rng=rng, noise_sigma=1.0), t, 10_000)
+    _, out = step(state, frame)
+    assert out.fix is not None
