@@ -204,6 +204,14 @@ class CameraSettings(_Section):
         str, Field(min_length=1, max_length=64, description="scenario of the simulated camera")
     ] = "approach"
     sim_seed: Annotated[int, Field(ge=0, le=2**31 - 1, description="seed of the simulation")] = 0
+    sim_start_range_m: Annotated[
+        float | None,
+        Field(
+            ge=50,
+            le=20000,
+            description="range at which the simulated approach starts (None: the scenario's)",
+        ),
+    ] = None
 
     @model_validator(mode="after")
     def _check_backoff(self) -> CameraSettings:

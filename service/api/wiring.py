@@ -56,7 +56,8 @@ def camera_setup(settings: Settings) -> CameraSetup:
     kind = source_kind(cs.source)
     wingspan = settings.chain.wingspan_m
     if kind == "sim":
-        sim = SimulatedCamera(make_scenario(cs.sim_scenario, seed=cs.sim_seed))
+        start = {} if cs.sim_start_range_m is None else {"start_range_m": cs.sim_start_range_m}
+        sim = SimulatedCamera(make_scenario(cs.sim_scenario, seed=cs.sim_seed, **start))
         station = (
             sim.station if settings.station_file is None else load_station(settings.station_file)
         )

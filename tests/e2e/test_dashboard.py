@@ -38,7 +38,13 @@ def _wait(page: Page, js: str, timeout_s: float = 60.0) -> None:
 def test_dashboard_updates_live_without_console_errors(tmp_path: Path) -> None:
     port = free_port()
     cfg = tmp_path / "station.yaml"
-    cfg.write_text(f"recorder:\n  path: {tmp_path / 'rec.sqlite'}\n", encoding="utf-8")
+    # The approach from 800 m: the chain holds a track within a few seconds (from the
+    # scenario's 3 km it rightly sees nothing for the first tens of seconds).
+    cfg.write_text(
+        f"recorder:\n  path: {tmp_path / 'rec.sqlite'}\n"
+        "camera:\n  sim_seed: 1\n  sim_start_range_m: 800\n",
+        encoding="utf-8",
+    )
     with serve_subprocess(["--config", str(cfg)], port, tmp_path), sync_playwright() as pw:
         ctx = pw.chromium.launch_persistent_context(
             str(tmp_path / "chromium-profile"),  # a fresh user data dir

@@ -44,6 +44,7 @@ def test_default_config_validates(tmp_path: Path, capsys: pytest.CaptureFixture[
         ("server:\n  colour: red\n", ["unknown field 'server.colour'"]),
         ("camera:\n  read_deadline_s: 0\n", ["camera.read_deadline_s", "0.02"]),
         ("chain:\n  wingspan_m: -3\n", ["chain.wingspan_m", "0.1"]),
+        ("camera:\n  sim_start_range_m: 5\n", ["camera.sim_start_range_m", "50"]),
         ("recorder:\n  end_after_s: 1e9\n", ["recorder.end_after_s", "600"]),
         ("mavlink:\n  urls: [ftp://x]\n", ["mavlink.urls", "udpout:HOST:PORT"]),
         ("mavlink:\n  rate_hz: 1\n", ["mavlink.rate_hz", "5"]),
