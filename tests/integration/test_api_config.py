@@ -58,6 +58,7 @@ def test_default_config_validates(tmp_path: Path, capsys: pytest.CaptureFixture[
         "unknown",
         "deadline",
         "wingspan",
+        "sim_start",
         "end_after",
         "url",
         "rate",
