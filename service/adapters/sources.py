@@ -16,11 +16,13 @@ from __future__ import annotations
 import csv
 import logging
 import math
+import queue
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
-from typing import Self
+from typing import Protocol, Self
 
 import cv2
 import numpy as np
@@ -319,6 +321,114 @@ class LiveCaptureSource(_SourceBase):
 
 
 FileOrLiveSource = VideoFileSource | ImageFolderSource | LiveCaptureSource
+
+# Frames decoded ahead of the consumer (each a full image: ~2.8 MB at 720p BGR).
+READ_AHEAD_FRAMES = 4
+# How often a blocked reader thread looks whether it was told to stop, seconds.
+_STOP_POLL_S = 0.05
+
+
+class _FiniteSource(Protocol):
+    """What ReadAheadSource needs from the source it wraps."""
+
+    @property
+    def size_wh(self) -> tuple[int, int]: ...
+
+    @property
+    def nominal_fps(self) -> float: ...
+
+    @property
+    def corrupt_frames(self) -> int: ...
+
+    @property
+    def expected_frames(self) -> int: ...
+
+    def read(self) -> Frame | None: ...
+
+
+class ReadAheadSource:
+    """Decodes the next frames of a file source in a thread while the caller works on the
+    current one (OpenCV's decoder releases the GIL, so decode and the core overlap on two
+    cores).
+
+    Frames come out exactly as the wrapped source gives them, in order; its end (None) and
+    any exception it raises reach the caller after the frames decoded before them. The
+    wrapped source is only read from the thread once this object exists: ask it for
+    size_wh and the like before. corrupt_frames / missing_frames are final once read()
+    has returned None (the thread has then finished). close() stops the thread; it does not
+    close the wrapped source (its own context manager does).
+    """
+
+    def __init__(self, src: _FiniteSource, depth: int = READ_AHEAD_FRAMES) -> None:
+        self._src = src
+        self._queue: queue.Queue[Frame | BaseException | None] = queue.Queue(max(1, depth))
+        self._stop = threading.Event()
+        self._finished = False
+        self._thread = threading.Thread(target=self._decode, name="read-ahead", daemon=True)
+        self._thread.start()
+
+    @property
+    def size_wh(self) -> tuple[int, int]:
+        return self._src.size_wh
+
+    @property
+    def nominal_fps(self) -> float:
+        return self._src.nominal_fps
+
+    @property
+    def corrupt_frames(self) -> int:
+        return self._src.corrupt_frames
+
+    @property
+    def expected_frames(self) -> int:
+        return self._src.expected_frames
+
+    def _decode(self) -> None:
+        item: Frame | BaseException | None = None
+        try:
+            while not self._stop.is_set():
+                item = self._src.read()
+                if not self._put(item) or item is None:
+                    return
+        except BaseException as exc:  # handed to the consumer, raised there
+            self._put(exc)
+
+    def _put(self, item: Frame | BaseException | None) -> bool:
+        while not self._stop.is_set():
+            try:
+                self._queue.put(item, timeout=_STOP_POLL_S)
+            except queue.Full:
+                continue
+            return True
+        return False
+
+    def read(self) -> Frame | None:
+        if self._finished:
+            return None
+        item = self._queue.get()
+        if isinstance(item, Frame):
+            return item
+        self._finished = True
+        self._thread.join()
+        if item is None:
+            return None
+        raise item
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self._finished = True
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
 
 
 def open_source(spec: str, fps: float | None = None) -> FileOrLiveSource:

@@ -11,6 +11,9 @@ CSV row per decoded frame. Columns:
 --smooth (offline only) writes each track's RTS-smoothed positions instead of the causal
 filter's; the valid column stays the causal integrity monitor's decision.
 
+Frames are decoded a few frames ahead in a thread (service.adapters.sources.ReadAheadSource),
+in order; the chain itself runs in the main thread.
+
 Exit 0 when done; bad input (missing or unreadable video, malformed camera file, wingspan not
 a positive number, camera image size different from the video's, unwritable output) raises
 InputError, which the CLI turns into a one-line message and exit code 2.
@@ -31,7 +34,7 @@ from typing import Any, TextIO
 from tqdm import tqdm
 
 from calibration.camera_file import CameraIntrinsics, load_camera
-from service.adapters.sources import ImageFolderSource, VideoFileSource
+from service.adapters.sources import ImageFolderSource, ReadAheadSource, VideoFileSource
 from service.errors import InputError
 from service.pipeline import ChainConfig, initial_state, step
 from service.tracking.filter import ApproachFilter, smooth_outputs
@@ -171,14 +174,17 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(
                 f"camera file {args.camera} is for {w}x{h} images but the video is {vw}x{vh}"
             )
-        with _open_out(out_path) as fh:
-            stats = _track(src, cam, wingspan_m, fh, show=not args.no_progress, smooth=args.smooth)
+        # Decode the next frames while the chain works on this one (two cores).
+        with _open_out(out_path) as fh, ReadAheadSource(src) as ahead:
+            stats = _track(
+                ahead, cam, wingspan_m, fh, show=not args.no_progress, smooth=args.smooth
+            )
     _summary(stats, src, out_path)
     return 0
 
 
 def _track(
-    src: VideoFileSource | ImageFolderSource,
+    src: ReadAheadSource,
     cam: CameraIntrinsics,
     wingspan_m: float,
     fh: TextIO,
