@@ -34,6 +34,7 @@ INIT_MIN_RESIDUAL = 6.0
 CURVE_SMOOTH_PX = 9
 # sigma = MAD / 0.6745 for Gaussian noise.
 MAD_TO_SIGMA = 1.4826
+_DILATE_3X3 = np.ones((3, 3), np.uint8)
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,8 +131,9 @@ def update_background(
     aircraft still follows drifting clouds (fill="coons"), or keeping the old background
     (fill="freeze"). Returns a new model; bg is not modified.
     """
+    # One pass, the uint8 frame converted on the fly (bit-identical to converting it first).
     new: F32Array = np.asarray(
-        cv2.addWeighted(bg.mean, 1.0 - alpha, gray.astype(np.float32), alpha, 0.0),
+        cv2.addWeighted(bg.mean, 1.0 - alpha, gray, alpha, 0.0, dtype=cv2.CV_32F),
         dtype=np.float32,
     )
     h, w = new.shape
@@ -171,8 +173,9 @@ def gradient_magnitude(mean: F32Array) -> F32Array:
     """(H, W) float32 |grad| of the background (grey levels per pixel, max over 3x3)."""
     gx = cv2.Sobel(mean, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
     gy = cv2.Sobel(mean, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
-    mag = cv2.magnitude(gx, gy)
-    return np.asarray(cv2.dilate(mag, np.ones((3, 3), np.uint8)), dtype=np.float32)
+    # The temporaries are reused in place: fewer full-frame passes through memory.
+    mag = cv2.magnitude(gx, gy, gx)
+    return np.asarray(cv2.dilate(mag, _DILATE_3X3, dst=gy), dtype=np.float32)
 
 
 def with_noise(bg: BackgroundModel, measured_sigma: float, weight: float) -> BackgroundModel:

@@ -1,0 +1,63 @@
+"""Background refresh (paper B section 2.1, step 1): the running average, the protected box,
+the edge map; the model given is never modified."""
+
+import numpy as np
+import pytest
+
+from service.vision.background import (
+    BackgroundModel,
+    coons_fill,
+    gradient_magnitude,
+    update_background,
+)
+
+H, W = 90, 160
+
+
+def _model(seed: int = 0) -> tuple[BackgroundModel, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:H, 0:W]
+    mean = (120.0 + 0.3 * xx + 20.0 * (yy > 60) + rng.normal(0, 1, (H, W))).astype(np.float32)
+    gray = np.clip(mean + rng.normal(0, 3, (H, W)), 0, 255).astype(np.uint8)
+    return BackgroundModel(mean, 1.5, 3, gradient_magnitude(mean)), gray
+
+
+def _reference_edge(mean: np.ndarray) -> np.ndarray:
+    """|Sobel| / 8 by hand (replicated reflect-101 border), then the 3x3 maximum."""
+    p = np.pad(mean.astype(np.float64), 1, mode="reflect")
+    gx = (p[:-2, 2:] - p[:-2, :-2]) + 2 * (p[1:-1, 2:] - p[1:-1, :-2]) + (p[2:, 2:] - p[2:, :-2])
+    gy = (p[2:, :-2] - p[:-2, :-2]) + 2 * (p[2:, 1:-1] - p[:-2, 1:-1]) + (p[2:, 2:] - p[:-2, 2:])
+    mag = np.hypot(gx, gy) / 8.0
+    q = np.pad(mag, 1, mode="constant", constant_values=-np.inf)
+    return np.asarray(np.max([q[i : i + H, j : j + W] for i in range(3) for j in range(3)], axis=0))
+
+
+def test_edge_is_the_dilated_sobel_magnitude() -> None:
+    bg, _ = _model()
+    np.testing.assert_allclose(gradient_magnitude(bg.mean), _reference_edge(bg.mean), atol=1e-4)
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.13, 1.0])
+def test_running_average_outside_the_box_and_coons_inside(alpha: float) -> None:
+    bg, gray = _model(1)
+    mean0, edge0 = bg.mean.copy(), bg.edge.copy() if bg.edge is not None else None
+    box = (40, 20, 75, 50)
+    new = update_background(bg, gray, alpha, (box,))
+    blend = (1.0 - alpha) * mean0.astype(np.float64) + alpha * gray
+    outside = np.ones((H, W), bool)
+    outside[20:50, 40:75] = False
+    np.testing.assert_allclose(new.mean[outside], blend[outside], atol=1e-3)
+    inside = coons_fill(blend[20:50, 40:75].astype(np.float32))
+    np.testing.assert_allclose(new.mean[20:50, 40:75], inside, atol=1e-3)
+    assert new.edge is not None
+    np.testing.assert_allclose(new.edge, _reference_edge(new.mean), atol=1e-4)
+    assert new.frames_since_update == 0 and new.noise_sigma == bg.noise_sigma
+    assert np.array_equal(bg.mean, mean0) and edge0 is not None
+    assert bg.edge is not None and np.array_equal(bg.edge, edge0)
+
+
+def test_freeze_keeps_the_old_background_in_the_box() -> None:
+    bg, gray = _model(2)
+    new = update_background(bg, gray, 0.5, ((10, 10, 30, 25),), fill="freeze")
+    assert np.array_equal(new.mean[10:25, 10:30], bg.mean[10:25, 10:30])
+    assert not np.array_equal(new.mean[30:, 30:], bg.mean[30:, 30:])
