@@ -1,6 +1,6 @@
 """Per-frame cost of the core chain excluding decode, at 720p and 1080p, tracking vs searching.
 
-    .venv/bin/python bench/bench_core.py [--frames N]
+    .venv/bin/python bench/bench_core.py [--frames N] [--renders DIR] [--start-range-m M]
 
 Renders the simulator's `approach` (1280x720) and `fhd-approach` (1920x1080) scenarios for N
 frames (default 240), decodes every frame into memory first, then times `step` alone:
@@ -8,7 +8,11 @@ frames (default 240), decodes every frame into memory first, then times `step` a
 - tracking: the chain as it runs (frames whose output used a gated window);
 - searching: the same frames with the track dropped before each step (whole-frame search).
 
-Prints median and p99 in milliseconds. Figures only; no assertion.
+Prints median and p99 in milliseconds of wall time, and the median of the process's CPU
+time per step (less sensitive to other jobs on a shared machine; it includes OpenCV's own
+worker threads). Figures only; no assertion. --renders DIR keeps the renders in DIR and
+reuses them on the next run (same scenario, frames, start range and seed); --start-range-m
+starts the approach closer (the default, 3 km, is mostly acquisition of a ~10 px target).
 """
 
 from __future__ import annotations
@@ -37,59 +41,66 @@ def _frames(video: Path) -> list[Frame]:
     return out
 
 
-def _bench(video: Path, camera: Path) -> dict[str, list[float]]:
+MODES = ("tracking", "searching", "acquiring")
+
+
+def _bench(video: Path, camera: Path) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
+    """(wall, cpu) seconds per step, by mode."""
     cam = load_camera(camera)
     frames = _frames(video)
-    times: dict[str, list[float]] = {"tracking": [], "searching": [], "acquiring": []}
+    wall: dict[str, list[float]] = {m: [] for m in MODES}
+    cpu: dict[str, list[float]] = {m: [] for m in MODES}
     state = initial_state(cam, ChainConfig(wingspan_m=8.5))
     for f in frames:
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         state, out = step(state, f)
-        dt = time.perf_counter() - t0
-        times["tracking" if out.gate_xyxy is not None else "acquiring"].append(dt)
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
+        mode = "tracking" if out.gate_xyxy is not None else "acquiring"
+        wall[mode].append(dt)
+        cpu[mode].append(dc)
     state = initial_state(cam, ChainConfig(wingspan_m=8.5))
     for f in frames:
         state = replace(state, track=None)
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         state, _ = step(state, f)
-        times["searching"].append(time.perf_counter() - t0)
-    return times
+        wall["searching"].append(time.perf_counter() - t0)
+        cpu["searching"].append(time.process_time() - c0)
+    return wall, cpu
+
+
+def _render(scenario: str, out: Path, frames: int, start_range_m: float | None) -> None:
+    if (out / "video.mp4").is_file() and (out / "camera.yaml").is_file():
+        return
+    cmd = [sys.executable, "-m", "service", "simulate", scenario, "--out", str(out)]
+    cmd += ["--frames", str(frames), "--seed", "1"]
+    if start_range_m is not None:
+        cmd += ["--start-range-m", str(start_range_m)]
+    subprocess.run(cmd, check=True, capture_output=True)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=240)
+    ap.add_argument("--renders", type=Path, help="keep (and reuse) the renders in this folder")
+    ap.add_argument("--start-range-m", type=float, help="range at the start of the approach")
     args = ap.parse_args()
-    print(f"{'video':>10} {'mode':>10} {'frames':>7} {'median ms':>10} {'p99 ms':>8}")
+    print(f"{'video':>10} {'mode':>10} {'frames':>7} {'median ms':>10} {'p99 ms':>8} {'cpu ms':>7}")
     with tempfile.TemporaryDirectory() as tmp:
+        root = args.renders if args.renders is not None else Path(tmp)
         for scenario, label in (("approach", "720p"), ("fhd-approach", "1080p")):
-            d = Path(tmp) / scenario
-            subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "service",
-                    "simulate",
-                    scenario,
-                    "--out",
-                    str(d),
-                    "--frames",
-                    str(args.frames),
-                    "--seed",
-                    "1",
-                ],
-                check=True,
-                capture_output=True,
-            )
-            times = _bench(d / "video.mp4", d / "camera.yaml")
-            for mode in ("tracking", "searching", "acquiring"):
-                t = np.array(times[mode]) * 1e3
+            start = "" if args.start_range_m is None else f"-{args.start_range_m:g}m"
+            d = root / f"{scenario}-{args.frames}{start}-seed1"
+            _render(scenario, d, args.frames, args.start_range_m)
+            wall, cpu = _bench(d / "video.mp4", d / "camera.yaml")
+            for mode in MODES:
+                t = np.array(wall[mode]) * 1e3
                 if len(t) == 0:
                     print(f"{label:>10} {mode:>10} {0:>7}")
                     continue
+                c = np.array(cpu[mode]) * 1e3
                 print(
                     f"{label:>10} {mode:>10} {len(t):>7} {np.median(t):>10.2f} "
-                    f"{np.percentile(t, 99):>8.2f}"
+                    f"{np.percentile(t, 99):>8.2f} {np.median(c):>7.2f}"
                 )
     return 0
 

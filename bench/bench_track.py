@@ -1,11 +1,13 @@
 """`track` time vs pure decode time on a 720p mp4v video (issue 2: ratio <= 1.5).
 
-    .venv/bin/python bench/bench_track.py [--video FILE --camera FILE] [--frames N]
+    .venv/bin/python bench/bench_track.py [--video FILE --camera FILE] [--frames N] [--repeat K]
 
 Without --video, renders the simulator's approach (`runway-tracker simulate approach
 --frames N`, 1280x720 mp4v) into a temporary folder first. Prints the decode-only time
 (OpenCV read loop through service.adapters.sources.VideoFileSource), the `track` time (the
-same decode + the core chain + the CSV, as the CLI runs it) and their ratio. Figures only.
+same decode + the core chain + the CSV, as the CLI runs it) and their ratio. With
+--repeat K, both are run K times in turn and the fastest of each is printed (other jobs on a
+shared machine only ever add time). Figures only.
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ def main() -> int:
     ap.add_argument("--video", type=Path)
     ap.add_argument("--camera", type=Path)
     ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--repeat", type=int, default=1, help="runs of each; the fastest is shown")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         video, camera = args.video, args.camera
@@ -82,12 +85,16 @@ def main() -> int:
             video, camera = d / "video.mp4", d / "camera.yaml"
         if camera is None:
             ap.error("--camera is required with --video")
-        n, t_dec = decode_only(video)
-        # Process start-up (imports) is part of what a user waits for; time it separately.
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "import service.commands.track"], check=True)
-        t_import = time.perf_counter() - t0
-        t_trk = track(video, camera, Path(tmp) / "track.csv")
+        t_dec = t_import = t_trk = float("inf")
+        n = 0
+        for _ in range(max(1, args.repeat)):
+            n, dt = decode_only(video)
+            t_dec = min(t_dec, dt)
+            # Process start-up (imports) is part of what a user waits for; time it separately.
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", "import service.commands.track"], check=True)
+            t_import = min(t_import, time.perf_counter() - t0)
+            t_trk = min(t_trk, track(video, camera, Path(tmp) / "track.csv"))
     print(f"video            {video.name}: {n} frames")
     print(f"decode only      {t_dec:7.2f} s  ({1e3 * t_dec / n:6.2f} ms/frame)")
     print(f"track (CLI)      {t_trk:7.2f} s  ({1e3 * t_trk / n:6.2f} ms/frame)")
