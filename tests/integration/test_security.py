@@ -183,9 +183,12 @@ def test_oversized_chunked_body_is_413(station: Station) -> None:
     conn.putheader("Authorization", f"Bearer {TOKEN}")
     conn.putheader("Transfer-Encoding", "chunked")
     conn.endheaders()
-    for _ in range(4):
-        conn.send(b"400\r\n" + b"y" * 1024 + b"\r\n")
-    conn.send(b"0\r\n\r\n")
+    try:
+        for _ in range(4):
+            conn.send(b"400\r\n" + b"y" * 1024 + b"\r\n")
+        conn.send(b"0\r\n\r\n")
+    except (BrokenPipeError, ConnectionResetError):
+        pass  # the server may answer 413 and close before the last chunks are sent
     assert conn.getresponse().status == 413
     conn.close()
 
