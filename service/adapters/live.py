@@ -13,6 +13,9 @@ source that never blocks it for long:
   (dropped frames are counted);
 - each frame is stamped when the inner read returns, on the monotonic clock, with a sequence
   number that keeps increasing across reconnects (the track filter needs monotonic time);
+  with `inner_stamps` (a source that stamps its frames on this same clock at exposure, as
+  the simulated camera does) the inner stamp is kept whenever it is plausible: not in the
+  future and after the previous frame's (else the arrival time is used);
 - health comes from frames actually arriving (`health().healthy` is False once no frame has
   arrived for `stale_after_s`), never from a thread or process being alive.
 
@@ -83,6 +86,8 @@ class LiveSource:
     pace_fps: > 0 releases frames no faster than this (a file played as a live camera).
     loop: a finite stream that ends is reopened from its start instead of ending.
     clock: monotonic seconds; frames are stamped with it.
+    inner_stamps: the inner source's stamps are on `clock` already (exposure instants): keep
+    them when plausible (see the module docstring).
     """
 
     def __init__(
@@ -98,6 +103,7 @@ class LiveSource:
         pace_fps: float = 0.0,
         loop: bool = False,
         clock: Callable[[], float] = time.monotonic,
+        inner_stamps: bool = False,
     ) -> None:
         if read_deadline_s <= 0 or retry_initial_s <= 0 or retry_max_s < retry_initial_s:
             raise SourceError(
@@ -114,6 +120,8 @@ class LiveSource:
         self._pace_fps = pace_fps
         self._loop = loop
         self._clock = clock
+        self._inner_stamps = inner_stamps
+        self._last_stamp_s: float | None = None
 
         self._cond = threading.Condition()
         self._stop = threading.Event()
@@ -351,7 +359,13 @@ class LiveSource:
                 return
             if self._latest is not None:
                 self._dropped += 1
-            self._latest = Frame(image=frame.image, t_capture_s=t, seq=self._seq)
+            stamp = t
+            inner = float(frame.t_capture_s)
+            last = self._last_stamp_s
+            if self._inner_stamps and inner <= t and (last is None or inner > last):
+                stamp = inner  # the exposure instant, on our clock
+            self._last_stamp_s = stamp
+            self._latest = Frame(image=frame.image, t_capture_s=stamp, seq=self._seq)
             self._seq += 1
             self._frames += 1
             self._last_error = None

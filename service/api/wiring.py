@@ -105,6 +105,9 @@ def live_source(settings: Settings, setup: CameraSetup) -> LiveSource:
         stale_after_s=cs.stale_after_s,
         pace_fps=setup.pace_fps,
         loop=setup.loop,
+        # the simulated camera stamps each frame with its exposure instant on the same
+        # monotonic clock; every other source is stamped on arrival
+        inner_stamps=setup.kind == "sim",
     )
 
 

@@ -21,6 +21,8 @@ from service.adapters.source import FrameSource
 from service.adapters.sources import VideoFileSource
 from service.errors import SourceError
 from service.frame import Frame
+from service.sim.live import SimulatedCamera
+from service.sim.scenario import make_scenario
 
 N_FRAMES = 20
 
@@ -230,3 +232,24 @@ def test_credentials_in_camera_urls_never_reach_health_or_logs() -> None:
         h = src.health()
     assert "s3cret" not in str(err.value) and "s3cret" not in repr(h)
     assert h.name == "rtsp://***@10.0.0.20/stream"
+
+
+@pytest.mark.parametrize("inner_stamps", [True, False])
+def test_simulated_camera_keeps_its_exposure_stamps(inner_stamps: bool) -> None:
+    # The simulated camera stamps each frame with its scheduled exposure on the monotonic
+    # clock (t0 + k / fps); behind LiveSource that stamp is kept with inner_stamps (else the
+    # arrival, after rendering, would be taken as the capture time).
+    fps = 30.0
+    sc = make_scenario("approach", seed=1, start_range_m=400.0, fps=fps)
+    with LiveSource(lambda: SimulatedCamera(sc), inner_stamps=inner_stamps) as src:
+        frames = _read_n(src, 12)
+        now = time.monotonic()
+    assert len(frames) == 12
+    t = np.array([f.t_capture_s for f in frames])
+    assert np.all(np.diff(t) > 0) and t[-1] <= now
+    k = np.diff(t) * fps  # whole frame periods for exposure stamps
+    on_grid = np.abs(k - np.round(k)) < 1e-6
+    if inner_stamps:
+        assert np.all(on_grid)
+    else:
+        assert not np.all(on_grid)
