@@ -59,7 +59,7 @@ from service.vision.target import (
     Candidate,
     Expectation,
     find_candidates,
-    fuselage_ratio,
+    fuselage_peak,
     score_candidate,
     select_target,
 )
@@ -122,15 +122,19 @@ class ChainConfig:
     (service.vision.line_tips) instead of from the mask's end points; span_floor_px /
     line_span_floor_px: 1-sigma span error that does not average out over frames, of the mask
     and of the line method (measured on rendered mp4v approaches: median span errors of
-    -0.6 to -1.0 px at 300-800 m, -1.0 to -2.3 px at 1-2 km), reported along the line of
+    -0.5 to +0.9 px at 300-800 m, -1.4 to +0.6 px at 1-2.5 km; 0.7 px puts the truth inside
+    the reported 2 sigma in 95 % (range) / 92 % (3-D) of the valid frames of the seed-1
+    approach, 0.3 px in 59 %, 0.8 px in 100 %), reported along the line of
     sight as span_floor / span (the protection level then keeps an unsure far track invalid);
     motion_window_s / motion_min_fixes / motion_min_span_s / motion_k: the evidence of motion
     (`_moving`): a straight-line fit over the fixes of the last motion_window_s (at least
     motion_min_fixes of them spanning motion_min_span_s) must show a speed motion_k sigma
     above the monitor's min_speed_mps; min_fuselage_ratio: a measurement is an aircraft only
     if the contrast summed across the wing peaks between the tips by this factor over the
-    wing's (service.vision.target.fuselage_ratio; measured 3-14 on rendered aircraft within
-    2.5 km, median 1.6 on the cloud features the chain had measured).
+    wing's (service.vision.target.fuselage_peak; measured 3-14 on rendered aircraft within
+    2.5 km, median 1.6 on the cloud features the chain had measured); max_fuselage_offset:
+    and the peak lies within this fraction of the span of the tips' midpoint (measured
+    <= 0.074 in a 20 deg crab; a larger crab needs a larger value).
     """
 
     wingspan_m: float
@@ -176,13 +180,14 @@ class ChainConfig:
     edge_margin_px: float = 3.0
     fin_arm_m: float | None = None
     line_span_px: float = 28.0
-    span_floor_px: float = 0.3
+    span_floor_px: float = 0.7
     line_span_floor_px: float = 1.2
     motion_window_s: float = 3.0
     motion_min_fixes: int = 5
     motion_min_span_s: float = 0.5
     motion_k: float = 2.0
     min_fuselage_ratio: float = 2.5
+    max_fuselage_offset: float = 0.1
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.wingspan_m) and self.wingspan_m > 0):
@@ -386,8 +391,10 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
         # The tips ran far from the predicted span (onto a cloud edge beside a far wing, or
         # short of a wing cut by compression): not this frame's measurement of the aircraft.
         return target, None, noise, None
-    if fuselage_ratio(diff, (x0, y0), meas.tips_uv, sigma) < cfg.min_fuselage_ratio:
-        # A uniform line (a cloud edge): no fuselage stands out between the tips.
+    peak = fuselage_peak(diff, (x0, y0), meas.tips_uv, sigma)
+    if peak.ratio < cfg.min_fuselage_ratio or abs(peak.offset_frac) > cfg.max_fuselage_offset:
+        # A uniform line (a cloud edge): no fuselage stands out between the tips; or the
+        # fuselage is far off their midpoint: a tip ran along something beside the wing.
         return target, None, noise, None
     tips = meas.tips_uv
     m = cfg.edge_margin_px

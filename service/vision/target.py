@@ -211,28 +211,39 @@ def select_target(
 
 
 # Fuselage test: across-integrated contrast near the tips' midpoint vs along the wing.
-FUSELAGE_SEARCH_FRAC = 0.2  # the fuselage may sit this far (fraction of span) off the midpoint
+FUSELAGE_SEARCH_FRAC = 0.2  # the fuselage peak is looked for this far (fraction of span) out
 FUSELAGE_MIN_RATIO = 1.5
 
 
-def fuselage_ratio(
+@dataclass(frozen=True, slots=True)
+class FuselagePeak:
+    """ratio: peak / (wing level + 2 noise) of the across-summed |diff| profile between two
+    tips (0 when it cannot be taken); offset_frac: the peak's position from the tips'
+    midpoint, as a fraction of the span (signed, + towards the second tip)."""
+
+    ratio: float
+    offset_frac: float
+
+
+def fuselage_peak(
     diff: npt.NDArray[np.float32],
     origin_xy: tuple[int, int],
     tips_uv: FloatArray,
     noise_sigma: float,
-) -> float:
-    """How much the middle of a measured wing stands out from the wing itself.
+) -> FuselagePeak:
+    """How much, and where, the middle of a measured wing stands out from the wing itself.
 
     An aircraft's fuselage is several times thicker than its wing, so the contrast summed
-    across the wing axis peaks between the tips (within FUSELAGE_SEARCH_FRAC of the span of
-    the midpoint: a crab moves it); a cloud edge or a contrail is a uniform line. Returns
-    peak / (wing level + 2 noise) of the across-summed |diff| profile (ratio >=
-    FUSELAGE_MIN_RATIO for an aircraft); 0 when the profile cannot be taken.
+    across the wing axis peaks between the tips, at their midpoint up to a few percent of
+    the span (the fuselage is the wing's root; measured |offset| <= 0.033 on a straight
+    approach and <= 0.074 in a 20 deg crab, on rendered approaches within 1.2 km). A cloud
+    edge or a contrail is a uniform line (low ratio), and a tip that ran along a cloud edge
+    beside the wing moves the midpoint away from the fuselage (large offset).
     """
     e = tips_uv[1] - tips_uv[0]
     span = float(np.hypot(e[0], e[1]))
     if not span >= 4.0:
-        return 0.0
+        return FuselagePeak(0.0, 0.0)
     axis = e / span
     normal = np.array([-axis[1], axis[0]])
     half_t = max(3.0, 0.15 * span)
@@ -255,6 +266,8 @@ def fuselage_ratio(
     middle = np.abs(x) <= FUSELAGE_SEARCH_FRAC
     wing = (np.abs(x) >= 0.25) & (np.abs(x) <= 0.4)
     if not (np.any(middle) and np.any(wing)):
-        return 0.0
+        return FuselagePeak(0.0, 0.0)
     noise = noise_sigma * math.sqrt(len(t) * 0.5) * math.sqrt(0.5 / max(k * 0.5, 0.5))
-    return float(prof[middle].max() / (float(np.median(prof[wing])) + 2.0 * noise))
+    i = int(np.argmax(prof[middle]))
+    ratio = float(prof[middle][i] / (float(np.median(prof[wing])) + 2.0 * noise))
+    return FuselagePeak(ratio, float(x[middle][i]))
