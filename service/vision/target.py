@@ -211,7 +211,10 @@ def select_target(
 
 
 # Fuselage test: across-integrated contrast near the tips' midpoint vs along the wing.
-FUSELAGE_SEARCH_FRAC = 0.2  # the fuselage peak is looked for this far (fraction of span) out
+# The fuselage peak is looked for this far (fraction of the span) from the midpoint: all
+# along the wing but its tips, so that something stronger off the middle (the real fuselage
+# of a wing whose tip ran onto a ghost) shows as a large offset.
+FUSELAGE_SEARCH_FRAC = 0.45
 FUSELAGE_MIN_RATIO = 1.5
 
 
@@ -234,7 +237,8 @@ def fuselage_peak(
     """How much, and where, the middle of a measured wing stands out from the wing itself.
 
     An aircraft's fuselage is several times thicker than its wing, so the contrast summed
-    across the wing axis peaks between the tips, at their midpoint up to a few percent of
+    across the wing axis peaks between the tips (a large engine nacelle on the wing would
+    have to be weaker than the fuselage), at their midpoint up to a few percent of
     the span (the fuselage is the wing's root; measured |offset| <= 0.033 on a straight
     approach and <= 0.074 in a 20 deg crab, on rendered approaches within 1.2 km). A cloud
     edge or a contrail is a uniform line (low ratio), and a tip that ran along a cloud edge
