@@ -38,6 +38,7 @@ import numpy.typing as npt
 
 from service.tracking.output import WingspanMeasurement
 from service.vision.background import F32Array
+from service.vision.sampling import sample_grid
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -75,15 +76,6 @@ LINE_TIP_FLOOR_PX = 0.85
 # tips' midpoint as a fraction of the span (a cloud feature is rarely symmetric).
 MIN_SNR = 3.0
 MAX_ASYMMETRY = 0.3
-
-
-def _sample(diff: F32Array, origin_xy: tuple[int, int], grid_uv: FloatArray) -> FloatArray:
-    """Bilinear samples of diff at (..., 2) frame pixel positions; outside the window -> 0."""
-    ox, oy = origin_xy
-    mx = (grid_uv[..., 0] - ox).astype(np.float32)
-    my = (grid_uv[..., 1] - oy).astype(np.float32)
-    out = cv2.remap(diff, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-    return np.asarray(out, dtype=np.float64)
 
 
 def _edge(so: FloatArray, po: FloatArray, e: float, s_min: float) -> tuple[float, float] | None:
@@ -178,7 +170,7 @@ def measure_line_tips(  # noqa: PLR0917 - the stage inputs, in the order of the 
         + s[:, None, None] * axis[None, None, :]
         + t[None, :, None] * normal[None, None, :]
     )  # (n_s, n_t, 2)
-    d = _sample(diff, origin_xy, grid)  # (n_s, n_t)
+    d = sample_grid(diff, origin_xy, grid).astype(np.float64)  # (n_s, n_t)
     d = d - np.median(d[:, np.abs(t) >= BASE_INNER_PX], axis=1)[:, None]
     core = np.abs(s) <= max(2.0, 0.1 * span_guess_px)
     sign = 1.0 if float(d[core][:, np.abs(t) <= 2.0].sum()) >= 0 else -1.0

@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from service.vision.foreground import ForegroundMask
+from service.vision.sampling import sample_grid
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -254,15 +255,7 @@ def fuselage_peak(
     s = np.arange(0.0, span + 1e-9, 0.5)
     t = np.arange(-half_t, half_t + 1e-9, 0.5)
     grid = tips_uv[0][None, None, :] + s[:, None, None] * axis + t[None, :, None] * normal
-    ox, oy = origin_xy
-    samples = cv2.remap(
-        diff,
-        (grid[..., 0] - ox).astype(np.float32),
-        (grid[..., 1] - oy).astype(np.float32),
-        cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=0.0,
-    )
+    samples = sample_grid(diff, origin_xy, grid)
     prof = np.abs(np.asarray(samples, dtype=np.float64)).sum(axis=1) * 0.5  # (n_s,)
     k = max(1, round(0.05 * span / 0.5))
     prof = np.convolve(prof, np.ones(k) / k, mode="same")

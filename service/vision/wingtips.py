@@ -27,12 +27,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
 from service.tracking.output import WingspanMeasurement
 from service.vision.background import F32Array
+from service.vision.sampling import sample_grid
 from service.vision.target import Candidate
 
 FloatArray = npt.NDArray[np.float64]
@@ -93,17 +93,6 @@ class TipEstimate:
     snr: float
 
 
-def _sample_grid(
-    diff: F32Array, origin_xy: tuple[int, int], grid_uv: FloatArray
-) -> npt.NDArray[np.float32]:
-    """Bilinear samples of diff at (..., 2) frame pixel positions; outside the window -> 0."""
-    ox, oy = origin_xy
-    mx = (grid_uv[..., 0] - ox).astype(np.float32)
-    my = (grid_uv[..., 1] - oy).astype(np.float32)
-    out = cv2.remap(diff, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-    return np.asarray(out, dtype=np.float32)
-
-
 def refine_tip(
     diff: F32Array,
     origin_xy: tuple[int, int],
@@ -129,7 +118,7 @@ def refine_tip(
         + s[:, None, None] * outward[None, None, :]
         + t[None, :, None] * normal[None, None, :]
     )  # (n_s, n_t, 2)
-    patch = _sample_grid(diff, origin_xy, grid).astype(np.float64)  # (n_s, n_t)
+    patch = sample_grid(diff, origin_xy, grid).astype(np.float64)  # (n_s, n_t)
     plateau_idx = s <= INNER_START - 1
     sign = 1.0 if patch[plateau_idx].sum() >= 0 else -1.0
     # Uniform weights across the window: the wing's cross-section changes towards the tip
@@ -268,7 +257,7 @@ def _profile_half_width(  # noqa: PLR0917 - the patch, the tip and its frame
         + s[:, None, None] * outward[None, None, :]
         + t[None, :, None] * normal[None, None, :]
     )  # (n_s, n_t, 2)
-    g = _sample_grid(diff, origin_xy, grid).astype(np.float64).sum(axis=0)  # (n_t,)
+    g = sample_grid(diff, origin_xy, grid).astype(np.float64).sum(axis=0)  # (n_t,)
     core = np.abs(t) <= CROSS_CORE_PX
     g = g * (1.0 if g[core].sum() >= 0 else -1.0)
     i_pk = int(np.argmax(np.where(core, g, -np.inf)))
@@ -348,7 +337,7 @@ def _trim_crude_tips(diff: F32Array, origin_xy: tuple[int, int], tips: FloatArra
             + direction * s[:, None, None] * axis[None, None, :]
             + t[None, :, None] * normal[None, None, :]
         )  # (n_s, n_t, 2)
-        prof = _sample_grid(diff, origin_xy, grid).astype(np.float64).sum(axis=1)  # (n_s,)
+        prof = sample_grid(diff, origin_xy, grid).astype(np.float64).sum(axis=1)  # (n_s,)
         wing = (s >= TRIM_FROM_PLATEAU * half) & (s <= TRIM_FROM * half)
         level = float(np.median(prof[wing]))
         sign = 1.0 if level >= 0 else -1.0
