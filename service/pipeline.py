@@ -369,20 +369,7 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     target = select_target(cands, _span_bounds(state, w), expect, high, prefer)
     if target is None:
         return None, None, noise, None
-    # Far range (a small predicted span, or while searching a blob below half that size that
-    # the mask's end points cannot measure as a near wing): the wing as a thin line through
-    # the fuselage. The line model ignores dihedral, so nearer wings (a larger blob holding
-    # only part of its wing) are not given to it.
-    guess = expect.span_px if expect is not None else target.span_px
-    meas = None
-    if guess >= cfg.line_span_px or expect is None:
-        meas = _measure_mask(diff, (x0, y0), target, sigma, cfg)
-    small = guess < cfg.line_span_px if expect is not None else guess < 0.5 * cfg.line_span_px
-    if small and (meas is None or meas.span_px < cfg.line_span_px):
-        meas = _measure_line(fg.diff, (x0, y0), target, sigma, guess, widen=expect is None)
-        if expect is None and meas is not None and meas.span_px >= cfg.line_span_px:
-            # A nearer aircraft's wing the mask did not hold: not the line method's regime.
-            meas = None
+    meas = _measure_tips(diff, (x0, y0), target, sigma, cfg, expect)
     if meas is None or meas.quality < cfg.min_quality:
         return target, None, noise, None
     if expect is not None and not (
@@ -407,6 +394,35 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     if cfg.fin_arm_m is not None:
         yaw = yaw_from_fin(diff, (x0, y0), meas.tips_uv, sigma, cfg.wingspan_m, cfg.fin_arm_m)
     return target, replace(meas, sigma_span_px=sigma_span), noise, yaw
+
+
+def _measure_tips(  # noqa: PLR0917 - the stage inputs in chain order
+    diff: np.ndarray,
+    origin_xy: tuple[int, int],
+    target: Candidate,
+    sigma: float,
+    cfg: ChainConfig,
+    expect: Expectation | None,
+) -> WingspanMeasurement | None:
+    """The wing tips of the target, by the method for its size.
+
+    Tracking: the thin-line method (service.vision.line_tips) below line_span_px predicted
+    span, the mask's end points refined (service.vision.wingtips) above. Searching: the mask
+    method first; a blob below half of line_span_px that it cannot measure as a near wing
+    goes to the line method, whose result counts only in its own regime (the line model
+    ignores dihedral, so a nearer wing that the mask held only in part is not given to it).
+    """
+    if expect is not None:
+        if expect.span_px < cfg.line_span_px:
+            return _measure_line(diff, origin_xy, target, sigma, expect.span_px, widen=False)
+        return _measure_mask(diff, origin_xy, target, sigma, cfg)
+    meas = _measure_mask(diff, origin_xy, target, sigma, cfg)
+    if target.span_px >= 0.5 * cfg.line_span_px or (
+        meas is not None and meas.span_px >= cfg.line_span_px
+    ):
+        return meas
+    line = _measure_line(diff, origin_xy, target, sigma, target.span_px, widen=True)
+    return line if line is not None and line.span_px < cfg.line_span_px else None
 
 
 def _measure_mask(
