@@ -43,6 +43,7 @@ from service.vision.aircraft_region import aircraft_region, keep_region
 from service.vision.background import (
     BackgroundModel,
     BoxXYXY,
+    gradient_magnitude,
     init_background,
     to_gray,
     update_background,
@@ -492,11 +493,12 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
         # A distant aircraft on a straight-in approach hardly moves, so a temporal background
         # absorbs it; re-initialising (compact objects erased from plain sky) finds it again.
         gray = to_gray(frame.image)
-        bg = (
+        fresh = (
             init_background_objects(gray)
             if cfg.init_objects
             else init_background(gray, cfg.init_median_px)
         )
+        bg = _keep_old_inside(fresh, bg, state.keep_box)
         unconfirmed_since = t_s
 
     track = state.track
@@ -606,6 +608,30 @@ def _moving(fixes: tuple[tuple[float, float, float, float], ...], cfg: ChainConf
     u = v / speed
     sigma = math.sqrt(float(u * u @ var_v))
     return speed - cfg.motion_k * sigma >= cfg.integrity.min_speed_mps
+
+
+def _keep_old_inside(
+    fresh: BackgroundModel, old: BackgroundModel | None, keep: BoxXYXY | None
+) -> BackgroundModel:
+    """A re-initialised background, but inside the tracked target's box the old one when that
+    box touches the image border.
+
+    The new background is taken from one frame, with the objects standing alone in the sky
+    erased (service.vision.sky_objects); an aircraft cut by the image border (entering the
+    view on a departure) is not erased, so the new background would hold its image, and the
+    ghost it leaves behind would be protected by the track's own box from then on. Away from
+    the border the fresh background is better (measured: keeping the old one there doubled
+    the 300-800 m range error on the seed-1 approach: clouds had drifted).
+    """
+    if old is None or keep is None or old.size_wh != fresh.size_wh:
+        return fresh
+    x0, y0, x1, y1 = keep
+    w, h = fresh.size_wh
+    if x0 > 0 and y0 > 0 and x1 < w and y1 < h:
+        return fresh
+    mean = fresh.mean.copy()
+    mean[y0:y1, x0:x1] = old.mean[y0:y1, x0:x1]
+    return BackgroundModel(mean, fresh.noise_sigma, 0, gradient_magnitude(mean))
 
 
 def _range_floor_frac(state: ChainState, track: TrackState | None) -> float:

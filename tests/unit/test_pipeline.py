@@ -5,8 +5,16 @@ import pytest
 
 from calibration.camera_file import CameraIntrinsics
 from service.frame import Frame
-from service.pipeline import ChainConfig, ChainState, initial_state, reset_background, step
+from service.pipeline import (
+    ChainConfig,
+    ChainState,
+    _keep_old_inside,
+    initial_state,
+    reset_background,
+    step,
+)
 from service.tracking.output import TrackOutput, TrackStatus
+from service.vision.background import BackgroundModel
 from tests.unit.vision.synthetic import sky_with_aircraft
 
 CAM = CameraIntrinsics.from_fov(640, 360, 10.0)
@@ -143,3 +151,22 @@ def test_span_far_from_the_prediction_is_no_fix(approach: Approach) -> None:
     frame = Frame(sky_with_aircraft(CAM, _pos(t), B, rng=rng, noise_sigma=1.0), t, 10_000)
     _, out = step(state, frame)
     assert out.fix is not None
+
+
+def test_reinitialised_background_keeps_the_old_one_inside_the_track_box() -> None:
+    # A re-initialisation takes its background from one frame: where the tracked aircraft
+    # stands in it cut by the image border (not erased), the old background must stay, or
+    # the aircraft's ghost would be protected by the track's box from then on.
+    fresh = BackgroundModel(np.full((40, 60), 100.0, np.float32), 1.0)
+    old = BackgroundModel(np.full((40, 60), 150.0, np.float32), 2.0)
+    out = _keep_old_inside(fresh, old, (10, 0, 30, 12))
+    assert np.all(out.mean[0:12, 10:30] == 150.0)
+    outside = np.ones((40, 60), bool)
+    outside[0:12, 10:30] = False
+    assert np.all(out.mean[outside] == 100.0)
+    assert out.noise_sigma == 1.0 and out.edge is not None
+    assert np.all(fresh.mean == 100.0)  # the inputs are not written
+    assert _keep_old_inside(fresh, None, (10, 0, 30, 12)) is fresh
+    assert _keep_old_inside(fresh, old, None) is fresh
+    # away from the border the fresh background is kept whole
+    assert _keep_old_inside(fresh, old, (10, 5, 30, 12)) is fresh
