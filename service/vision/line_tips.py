@@ -16,7 +16,7 @@ tips. Here the wing is measured from the grey levels alone, starting from the fu
    wing's plateau (the median of p over the wing's outer half), then refine that edge with
    the area method of service.vision.wingtips: e = s_a + sum_{s >= s_a} p(s) / P over a short
    window around the edge, P the plateau just inside it. The wing thins towards its tip
-   (taper), so P is taken as a ramp fitted to the plateau samples (RAMP), integrated from s_a
+   (taper), so P is taken as a ramp fitted to the plateau samples, integrated from s_a
    to the edge: a flat plateau from further inside would put the edge short.
 
 Measured against truth on the rendered mp4v approach (seed 1, 3000 -> 1200 m, in the chain):
@@ -64,9 +64,8 @@ TAIL_INNER_PX = 1.5
 TAIL_OUTER_PX = 2.5
 PLATEAU_PX = 4.0
 EDGE_PASSES = 4
-# Taper model of the edge (RAMP): fitted on at least RAMP_MIN_SAMPLES plateau samples, the
-# wing may lose at most RAMP_MAX_DROP of its plateau contrast over PLATEAU_PX.
-RAMP = True
+# Taper model of the edge: fitted on at least RAMP_MIN_SAMPLES plateau samples, the wing may
+# lose at most RAMP_MAX_DROP of its plateau contrast over PLATEAU_PX.
 RAMP_MIN_SAMPLES = 5
 RAMP_MAX_DROP = 0.5
 # Per-tip scatter that the white-noise model does not see (compression), pixels; measured
@@ -95,7 +94,7 @@ def _edge(so: FloatArray, po: FloatArray, e: float, s_min: float) -> tuple[float
         first = float(so[tail][0]) - 0.5 * STEP_PX
         area = STEP_PX * float(po[tail].sum())
         slope = 0.0
-        if RAMP and int(plat.sum()) >= RAMP_MIN_SAMPLES:
+        if int(plat.sum()) >= RAMP_MIN_SAMPLES:
             # The wing thins towards its tip: P(s) = plateau + slope (s - s_plat), slope <= 0,
             # and the tail's area is that ramp integrated from `first` to the edge.
             s_pl = so[plat]

@@ -216,7 +216,6 @@ def select_target(
 # along the wing but its tips, so that something stronger off the middle (the real fuselage
 # of a wing whose tip ran onto a ghost) shows as a large offset.
 FUSELAGE_SEARCH_FRAC = 0.45
-FUSELAGE_MIN_RATIO = 1.5
 
 
 @dataclass(frozen=True, slots=True)
