@@ -206,7 +206,8 @@ def _taper_edge(
     disc = p0 * p0 + 2.0 * b * area
     if not disc >= 0:
         return flat_edge
-    return start + (-p0 + math.sqrt(disc)) / b
+    # x = (-p0 + sqrt(disc)) / b, written without its cancellation at small slopes.
+    return start + 2.0 * area / (p0 + math.sqrt(disc))
 
 
 def _edge_from_area(ps: FloatArray, pv: FloatArray, s0: float, area: float) -> tuple[float, float]:

@@ -90,3 +90,13 @@ def test_faint_blob_joined_to_a_tip_does_not_lengthen_the_span(
     monkeypatch.setattr(wt, "TRIM_MIN_SPAN_PX", 1e9)
     untrimmed = [_measure(cov, seed=s, junk=junk) - TRUE_SPAN for s in range(3)]
     assert min(untrimmed) > 5.0
+
+
+@pytest.mark.parametrize("slope", [-1e-15, -1e-9, -0.01])
+def test_taper_edge_is_stable_at_small_slopes(slope: float) -> None:
+    # A plateau of 10 falling by `slope` per pixel; 25 units of area beyond `start` = 0.
+    s = np.arange(-10.0, 0.01, 0.5)
+    profile = 10.0 + slope * 10.0 * s
+    x = wt._taper_edge(s, profile, 0.0, 25.0, 2.5)
+    # area = p0 x + b x^2 / 2 with p0 = 10, b = 10 slope
+    assert 10.0 * x + 5.0 * slope * x * x == pytest.approx(25.0, rel=1e-9)
