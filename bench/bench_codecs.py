@@ -130,7 +130,12 @@ def encode(work: Path, codec: str, fps: float) -> tuple[Path | None, str | None]
 
 
 def _cli(*args: str) -> None:
-    subprocess.run([sys.executable, "-m", "service", *args], check=True, cwd=ROOT)
+    """Run a `runway-tracker` subcommand; its own summary is not printed (one table here)."""
+    res = subprocess.run(
+        [sys.executable, "-m", "service", *args], capture_output=True, text=True, cwd=ROOT
+    )
+    if res.returncode != 0:
+        raise SystemExit(f"runway-tracker {args[0]} failed ({res.returncode}): {res.stderr}")
 
 
 def main() -> None:
