@@ -19,13 +19,32 @@ tips. Here the wing is measured from the grey levels alone, starting from the fu
    (taper), so P is taken as a ramp fitted to the plateau samples, integrated from s_a
    to the edge: a flat plateau from further inside would put the edge short.
 
-Measured against truth on the rendered mp4v approach (seed 1, 3000 -> 1200 m, in the chain):
-span error median +0.6, +0.5, 0.0, -1.2, -1.4, +0.4 px in the 250 m bands from 1000 to
-2500 m, robust scatter 1.2-1.7 px per frame (without the ramp: -0.9 to -2.4 px). Compression
-blocks, not sensor noise, dominate: the white-noise sigma is ~0.1 px, and faint tips are
-cut at block edges (always short, so it does not average out). LINE_TIP_FLOOR_PX carries the
-scatter into the reported sigma; service.pipeline's line_span_floor_px carries the part that
-does not average out.
+Error budget (bench/bench_far_span.py: the seed-1 approach rendered with and without the
+aircraft, the method given the true centre, axis and span; span error median / standard
+deviation in px, 250-300 m runs at ~2.8, 2.5, 2.2, 2.0, 1.7, 1.5 km):
+- the method alone (noise-free render: taper, fuselage, tail and gear beside the wing, PSF,
+  pixel phase, jitter): -0.6, -0.7, +0.1, +0.1, +0.35, +0.1 / 0.2-0.45; at ~2.8 km it finds
+  the wing in 35 of 60 frames (the fuselage's blurred skirt fills most of the half span);
+- white sensor noise (1.6 DN): small bias, 0.7-1.2 px scatter, few frames beyond 2.5 km;
+- mp4v (decoded - decoded without aircraft): -0.75, -0.9, -1.5, -1.3 px at 2.2-1.5 km with
+  1.6-1.8 px scatter, and almost nothing beyond 2.5 km. This is the codec's quantisation:
+  the wing is 3-5 grey levels deep, as deep as the error the codec leaves on its 8x8
+  blocks, so the faint outer wing is removed or holed (the walk then stops at a hole, or
+  the area window loses part of the tip). Always short, so it does not average out: its
+  mean over 5 s of frames still has a 0.9 px RMS. MJPEG at OpenCV's default quality is
+  no better. Narrower bands, a baseline fitted across the wing, a longer end run, clipping
+  the codec's ringing beyond the tip, the longer half doubled, and a blurred-ramp model fit
+  of the edge were measured and do not reduce it (the model fit is worse);
+- the chain (its background, detection and track, seed-1 3000 -> 1200 m clip): medians
+  +0.3, -0.1, -1.0, -1.4, +0.7, -0.9 px in the 250 m bands from 1.25 to 2.75 km, accepted
+  fixes +8 to +10 % in range at 1.75-2.25 km. In front of a cloud (bench_tracking's
+  approach) the method measures 47-51 of 60 frames at 2-2.2 km against an ideal background
+  (bench_far_span.py --end-range-m 100) but 4-17 % of the frames at 1.75-2.5 km against the
+  chain's, whose background holds the aircraft (a fuselage ghost 30-70 grey levels deep)
+  while no track protects it.
+LINE_TIP_FLOOR_PX carries the frame-to-frame scatter into the reported sigma (the part that
+is white enough for the filter); service.pipeline's line_span_floor_px carries the part
+that does not average out.
 """
 
 from __future__ import annotations
