@@ -34,7 +34,10 @@ deviation in px, 250-300 m runs at ~2.8, 2.5, 2.2, 2.0, 1.7, 1.5 km):
   mean over 5 s of frames still has a 0.9 px RMS. MJPEG at OpenCV's default quality is
   no better. Narrower bands, a baseline fitted across the wing, a longer end run, clipping
   the codec's ringing beyond the tip, the longer half doubled, and a blurred-ramp model fit
-  of the edge were measured and do not reduce it (the model fit is worse);
+  of the edge were measured and do not reduce it (the model fit is worse); a fuselage
+  exclusion of 0.16 x span + 1 px (the tailplane's half span plus the blur) lowers it by
+  ~0.3 px mostly by losing the hard frames (with a fallback to this exclusion the bias
+  returns) and loses the track beyond 2.25 km;
 - the chain (its background, detection and track, seed-1 3000 -> 1200 m clip): medians
   +0.3, -0.1, -1.0, -1.4, +0.7, -0.9 px in the 250 m bands from 1.25 to 2.75 km, accepted
   fixes +8 to +10 % in range at 1.75-2.25 km. In front of a cloud (bench_tracking's
