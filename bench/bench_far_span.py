@@ -3,8 +3,9 @@ the same rendered frames with one error source added at a time.
 
     .venv/bin/python bench/bench_far_span.py [--work DIR] [--segments 150,450,...] [--frames 60]
 
-The seed-1 approach (3000 -> 1200 m clip by default) is rendered in short runs of consecutive frames
-(`--segments`: first frame of each run, 30 frames = 30 m), each frame twice: with the
+The seed-1 approach (by default its 3000 -> 1200 m clip) is rendered in short runs of
+consecutive frames (`--segments`: first frame of each run, 30 frames = 30 m), each frame
+twice: with the
 aircraft and without it (same clouds, jitter and sensor noise, so their difference is the
 aircraft's signal alone). Both sequences are also written with the simulator's mp4v codec and
 decoded. The line method then measures every frame from the true centre, axis and span (no
@@ -17,13 +18,18 @@ detection, no track), on:
     coded-raw    decoded - rendered without aircraft: the codec's background error too.
 
 Printed per run: the mean range, frames measured / frames, span error median, mean and
-standard deviation (px), and the median error of each tip (px, + = too far out). The chain's
-own figures (its background model, detection and track) come from bench_tracking.py.
+standard deviation (px), and the median error of each tip (px, + = too far out).
+
+    .venv/bin/python bench/bench_far_span.py --track TRACK.csv --truth truth.csv
+
+prints instead the chain's own span error (a `track` CSV's span_px against the simulator's
+truth.csv) by 250 m band: what the background model, detection and track add.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import pickle
 import sys
 import tempfile
@@ -133,6 +139,33 @@ def _errors(d: dict[str, Any], diff: np.ndarray, sigma: float) -> tuple[float, f
     )
 
 
+def chain_errors(track_csv: Path, truth_csv: Path) -> None:
+    """The chain's measured span minus the true span, by 250 m band of true range."""
+    with track_csv.open(encoding="utf-8") as fh:
+        trk = list(csv.DictReader(fh))
+    with truth_csv.open(encoding="utf-8") as fh:
+        tru = list(csv.DictReader(fh))
+    bands: dict[int, list[float]] = {}
+    counts: dict[int, int] = {}
+    for k, t in zip(trk, tru, strict=False):
+        if not t["span_px"]:
+            continue
+        band = int(float(t["range_m"]) // 250) * 250
+        counts[band] = counts.get(band, 0) + 1
+        if k["span_px"]:
+            bands.setdefault(band, []).append(float(k["span_px"]) - float(t["span_px"]))
+    print(f"chain's span error by band ({track_csv.name} against {truth_csv.name})")
+    print(f"{'band_m':>9} {'measured':>9} {'med_px':>7} {'mad_px':>7}")
+    for band in sorted(counts):
+        e = np.asarray(bands.get(band, []))
+        head = f"{band:>4d}-{band + 250:<4d} {len(e):>4d}/{counts[band]:<4d}"
+        if len(e) == 0:
+            print(head)
+            continue
+        med = float(np.median(e))
+        print(f"{head} {med:>+7.2f} {1.4826 * float(np.median(np.abs(e - med))):>7.2f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--work", default=str(Path(tempfile.gettempdir()) / "runway-bench-far"))
@@ -145,7 +178,14 @@ def main(argv: list[str] | None = None) -> int:
         "far aircraft in clear sky at the image centre, 100 (bench_tracking's approach) puts it "
         "in front of a cloud at the left",
     )  # fmt: skip
+    ap.add_argument("--track", help="a track CSV: print the chain's span error instead")
+    ap.add_argument("--truth", help="the simulator's truth.csv for --track")
     args = ap.parse_args(argv)
+    if args.track:
+        if not args.truth:
+            ap.error("--track needs --truth")
+        chain_errors(Path(args.track), Path(args.truth))
+        return 0
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     segments = [int(s) for s in args.segments.split(",") if s]

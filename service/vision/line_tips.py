@@ -38,9 +38,10 @@ deviation in px, 250-300 m runs at ~2.8, 2.5, 2.2, 2.0, 1.7, 1.5 km):
   exclusion of 0.16 x span + 1 px (the tailplane's half span plus the blur) lowers it by
   ~0.3 px mostly by losing the hard frames (with a fallback to this exclusion the bias
   returns) and loses the track beyond 2.25 km;
-- the chain (its background, detection and track, seed-1 3000 -> 1200 m clip): medians
-  +0.3, -0.1, -1.0, -1.4, +0.7, -0.9 px in the 250 m bands from 1.25 to 2.75 km, accepted
-  fixes +8 to +10 % in range at 1.75-2.25 km. In front of a cloud (bench_tracking's
+- the chain (its background, detection and track, seed-1 3000 -> 1200 m clip,
+  bench_far_span.py --track): medians +0.35, +0.14, -1.07, -1.39, +0.35, -1.07 px in the
+  250 m bands from 1.25 to 2.75 km, robust scatter 0.7-1.8 px; the fixes it accepts are
+  +8 to +10 % long in range at 1.75-2.25 km. In front of a cloud (bench_tracking's
   approach) the method measures 47-51 of 60 frames at 2-2.2 km against an ideal background
   (bench_far_span.py --end-range-m 100) but 4-17 % of the frames at 1.75-2.5 km against the
   chain's, whose background holds the aircraft (a fuselage ghost 30-70 grey levels deep)
