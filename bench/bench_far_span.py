@@ -7,8 +7,8 @@ The seed-1 approach (by default its 3000 -> 1200 m clip) is rendered in short ru
 consecutive frames (`--segments`: first frame of each run, 30 frames = 30 m), each frame
 twice: with the aircraft and without it (same clouds, jitter and sensor noise, so their
 difference is the aircraft's signal alone). Both sequences are also written with the
-simulator's mp4v codec (or `--fourcc`) and decoded. The line method then measures every frame from the true centre, axis and span (no
-detection, no track), on:
+simulator's mp4v codec (or `--fourcc`) and decoded. The line method then measures every
+frame from the true centre, axis and span (no detection, no track), on:
 
     raw          rendered - rendered without aircraft: the method alone (taper of the tip,
                  fuselage, tail and gear beside the wing, PSF, pixel phase, jitter);
