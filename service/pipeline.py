@@ -123,7 +123,8 @@ class ChainConfig:
     (service.vision.line_tips) instead of from the mask's end points; span_floor_px /
     line_span_floor_px: 1-sigma span error that does not average out over frames, of the mask
     and of the line method (measured on rendered mp4v approaches: median span errors of
-    -0.5 to +0.9 px at 300-800 m, -1.4 to +0.6 px at 1-2.5 km; 0.7 px puts the truth inside
+    -0.5 to +0.9 px at 300-800 m, -1.4 to +0.6 px at 1-2.5 km, mostly mp4v's quantisation of
+    the faint outer wing, see bench/bench_far_span.py; 0.7 px puts the truth inside
     the reported 2 sigma in 95 % (range) / 92 % (3-D) of the valid frames of the seed-1
     approach, 0.3 px in 59 %, 0.8 px in 100 %), reported along the line of
     sight as span_floor / span (the protection level then keeps an unsure far track invalid);
