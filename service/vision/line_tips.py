@@ -36,7 +36,7 @@ deviation in px, 250-300 m runs at ~2.8, 2.5, 2.2, 2.0, 1.7, 1.5 km):
   the codec's ringing beyond the tip, the longer half doubled, and a blurred-ramp model fit
   of the edge were measured and do not reduce it (the model fit is worse); a fuselage
   exclusion of 0.16 x span + 1 px (the tailplane's half span plus the blur) lowers it by
-  ~0.3 px mostly by losing the hard frames (with a fallback to this exclusion the bias
+  ~0.3 px mostly by losing the hard frames (with a fallback to the current one the bias
   returns) and loses the track beyond 2.25 km;
 - the chain (its background, detection and track, seed-1 3000 -> 1200 m clip,
   bench_far_span.py --track): medians +0.35, +0.14, -1.07, -1.39, +0.35, -1.07 px in the
