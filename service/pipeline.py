@@ -43,10 +43,12 @@ from service.vision.aircraft_region import aircraft_region, keep_region
 from service.vision.background import (
     BackgroundModel,
     BoxXYXY,
+    edge_in,
     gradient_magnitude,
     init_background,
     to_gray,
     update_background,
+    with_edge,
 )
 from service.vision.foreground import (
     ForegroundMask,
@@ -316,23 +318,69 @@ def _span_bounds(state: ChainState, width_px: int) -> tuple[float, float]:
     return f_b / state.cfg.max_range_m, hi
 
 
-def _only_near(fg: ForegroundMask, expect: Expectation) -> ForegroundMask:
-    """The mask restricted to the box the predicted aircraft can occupy.
+def _near_box(expect: Expectation, window: BoxXYXY) -> BoxXYXY | None:
+    """The box (frame pixels, within window) the predicted aircraft can occupy: the mask is
+    taken only there.
 
     Cloud residuals that touch the aircraft would otherwise merge with it into one component
     and drag its end points away.
     """
-    ox, oy = fg.origin_xy
-    hh, ww = fg.mask.shape
+    ox, oy, wx1, wy1 = window
     u, v = float(expect.centre_uv[0]) - ox, float(expect.centre_uv[1]) - oy
     half_w = 0.65 * expect.span_px + expect.slack_px
     half_h = 0.45 * expect.span_px + expect.slack_px
-    x0, x1 = max(0, int(u - half_w)), min(ww, int(u + half_w) + 2)
-    y0, y1 = max(0, int(v - half_h)), min(hh, int(v + half_h) + 2)
-    mask = np.zeros_like(fg.mask)
-    if x1 > x0 and y1 > y0:
-        mask[y0:y1, x0:x1] = fg.mask[y0:y1, x0:x1]
-    return ForegroundMask(fg.diff, mask, fg.threshold, fg.origin_xy)
+    x0, x1 = max(0, int(u - half_w)), min(wx1 - ox, int(u + half_w) + 2)
+    y0, y1 = max(0, int(v - half_h)), min(wy1 - oy, int(v + half_h) + 2)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    return x0 + ox, y0 + oy, x1 + ox, y1 + oy
+
+
+def _foreground(  # noqa: PLR0917 - one call site, arguments in stage order
+    bg: BackgroundModel,
+    diff: np.ndarray,
+    window: BoxXYXY,
+    sigma: float,
+    cfg: ChainConfig,
+    expect: Expectation | None,
+) -> ForegroundMask:
+    """The foreground mask of the window (diff: its (h, w) difference image).
+
+    Tracking (expect): the mask only inside _near_box. It is computed over that box grown by
+    the reach of its filters (the high-pass box and the 3x3 closing; within the window) and
+    cut to the box grown by half the link square: the same mask values and the same
+    components as over the whole window with everything outside the box cleared, for a
+    fraction of the pixels. The edge map is taken only where it is needed (edge_in).
+    """
+    ox, oy, wx1, wy1 = window
+    if expect is None:
+        sub, near = window, None
+    else:
+        near = _near_box(expect, window)
+        if near is None:
+            return ForegroundMask(diff[:1, :1], np.zeros((1, 1), np.uint8), 0.0, (ox, oy))
+        sub = _grow(near, (max(cfg.highpass_px, 1) | 1) // 2 + 2, (wx1, wy1))
+        sub = (max(sub[0], ox), max(sub[1], oy), sub[2], sub[3])
+    a0, b0, a1, b1 = sub
+    fg = foreground_mask(
+        diff[b0 - oy : b1 - oy, a0 - ox : a1 - ox],
+        sigma,
+        cfg.k_sigma,
+        cfg.min_threshold,
+        (a0, b0),
+        edge=edge_in(bg, sub) if cfg.shake_px > 0 else None,
+        shake_px=cfg.shake_px,
+        highpass_px=cfg.highpass_px,
+    )
+    if near is None:
+        return fg
+    cut = _grow(near, (max(1, cfg.link_px) | 1) // 2, (wx1, wy1))
+    c0, d0, c1, d1 = max(cut[0], a0), max(cut[1], b0), min(cut[2], a1), min(cut[3], b1)
+    n0, m0, n1, m1 = near
+    mask = np.zeros((d1 - d0, c1 - c0), np.uint8)
+    mask[m0 - d0 : m1 - d0, n0 - c0 : n1 - c0] = fg.mask[m0 - b0 : m1 - b0, n0 - a0 : n1 - a0]
+    diff_cut = fg.diff[d0 - b0 : d1 - b0, c0 - a0 : c1 - a0]
+    return ForegroundMask(diff_cut, mask, fg.threshold, (c0, d0))
 
 
 def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
@@ -342,29 +390,22 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     gate: BoxXYXY | None,
     expect: Expectation | None,
     prefer: Expectation | None = None,
+    gray_full: npt.NDArray[np.uint8] | None = None,
 ) -> tuple[Candidate | None, WingspanMeasurement | None, float, ImageYaw | None]:
     """Detect and measure in the window; returns (target, measurement, measured noise, the
-    yaw the fin shows when cfg.fin_arm_m is set)."""
+    yaw the fin shows when cfg.fin_arm_m is set). gray_full: the whole frame in grey, when
+    the caller has it (a whole-frame search)."""
     cfg = state.cfg
     w, h = frame.size_wh
     x0, y0, x1, y1 = gate if gate is not None else (0, 0, w, h)
-    gray = to_gray(frame.image[y0:y1, x0:x1])
+    if gray_full is not None and gate is None:
+        gray = gray_full
+    else:
+        gray = to_gray(frame.image[y0:y1, x0:x1])
     diff = difference(gray, bg.mean[y0:y1, x0:x1])
     noise = bg.noise_sigma if gate is not None else robust_noise_sigma(diff)
     sigma = max(noise, 0.5)
-    edge = None if bg.edge is None else bg.edge[y0:y1, x0:x1]
-    fg = foreground_mask(
-        diff,
-        sigma,
-        cfg.k_sigma,
-        cfg.min_threshold,
-        (x0, y0),
-        edge=edge,
-        shake_px=cfg.shake_px,
-        highpass_px=cfg.highpass_px,
-    )
-    if expect is not None:
-        fg = _only_near(fg, expect)
+    fg = _foreground(bg, diff, (x0, y0, x1, y1), sigma, cfg, expect)
     high = max(cfg.k_sigma_high * sigma, cfg.min_threshold * cfg.k_sigma_high / cfg.k_sigma)
     cands = find_candidates(fg, cfg.min_pixels, high, cfg.link_px)
     target = select_target(cands, _span_bounds(state, w), expect, high, prefer)
@@ -517,7 +558,11 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
             # aircraft for long (every frame would cost a full search each time).
             prefer = eg[0]
 
-    target, meas, noise, yaw = _measure(state, bg, frame, gate, expect, prefer)
+    # A whole-frame search converts the whole frame to grey: the background refresh reuses it.
+    gray_full = to_gray(frame.image) if gate is None else None
+    if gate is None and cfg.shake_px > 0:
+        bg = with_edge(bg)  # kept in the state until the next refresh replaces the mean
+    target, meas, noise, yaw = _measure(state, bg, frame, gate, expect, prefer, gray_full)
     fix: CameraFix | None = None
     if meas is not None:
         fix = fix_from_measurement(state.cam, meas, cfg.wingspan_m, t_s)
@@ -539,7 +584,7 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
         region = _track_region(state, new_track, keep, meas)
     bg = _maybe_update_background(
         state, bg=bg, frame=frame, keep=keep, noise=noise, noise_is_fresh=gate is None,
-        region=region,
+        region=region, gray=gray_full,
     )  # fmt: skip
 
     scatter = _recent_scatter(state, new_track, fix, restarted=switch or new_track is not track)
@@ -691,11 +736,13 @@ def _maybe_update_background(
     noise: float,
     noise_is_fresh: bool,
     region: npt.NDArray[np.bool_] | None = None,
+    gray: npt.NDArray[np.uint8] | None = None,
 ) -> BackgroundModel:
     """Blend the frame into the background every bg_update_every frames (full frame).
 
     region: the aircraft's shape inside keep (keep_fill="aircraft"): only it keeps the old
-    background, the rest of the box is blended like the sky around it."""
+    background, the rest of the box is blended like the sky around it. gray: the frame in
+    grey if the caller has it."""
     cfg = state.cfg
     n = bg.frames_since_update + 1
     sigma = 0.8 * bg.noise_sigma + 0.2 * noise if noise_is_fresh else bg.noise_sigma
@@ -705,7 +752,8 @@ def _maybe_update_background(
     if state.last_t_s is not None:
         dt = max(1e-3, float(frame.t_capture_s) - state.last_t_s)
     alpha = min(1.0, 1.0 - (1.0 - min(cfg.bg_alpha_per_s * dt, 1.0)) ** n)
-    gray = to_gray(frame.image)
+    if gray is None:
+        gray = to_gray(frame.image)
     boxes = () if keep is None or region is not None else (keep,)
     fill = "coons" if cfg.keep_fill == "aircraft" else cfg.keep_fill
     new = update_background(bg, gray, alpha, boxes, fill)

@@ -14,7 +14,7 @@ approach hardly moves in the image. Two measures keep the aircraft out of it:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -35,6 +35,9 @@ CURVE_SMOOTH_PX = 9
 # sigma = MAD / 0.6745 for Gaussian noise.
 MAD_TO_SIGMA = 1.4826
 _DILATE_3X3 = np.ones((3, 3), np.uint8)
+# Pixels around a window within which its edge map equals the whole frame's: one for the 3x3
+# Sobel, one for the 3x3 maximum (edge_in).
+EDGE_MARGIN_PX = 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,7 +47,9 @@ class BackgroundModel:
     noise_sigma: robust 1-sigma of (frame - background) in grey levels, smoothed over frames.
     frames_since_update: frames since the last full-frame update (updates are periodic).
     edge: (H, W) float32 gradient magnitude of mean (grey levels per pixel): a camera shake
-    of d pixels changes a pixel by about d * edge, which the threshold must allow for.
+    of d pixels changes a pixel by about d * edge, which the threshold must allow for; None
+    when not computed yet (update_background leaves it to edge_in / with_edge, so a tracked
+    frame takes it only inside its gated window).
     """
 
     mean: F32Array
@@ -143,7 +148,8 @@ def update_background(
             new[y0:y1, x0:x1] = bg.mean[y0:y1, x0:x1]
         elif x1 - x0 >= 3 and y1 - y0 >= 3:
             new[y0:y1, x0:x1] = coons_fill(new[y0:y1, x0:x1])
-    return BackgroundModel(new, bg.noise_sigma, 0, gradient_magnitude(new))
+    # The edge map is left to edge_in / with_edge: a gated frame needs it only in its window.
+    return BackgroundModel(new, bg.noise_sigma, 0, None)
 
 
 def coons_fill(patch: F32Array) -> F32Array:
@@ -176,6 +182,29 @@ def gradient_magnitude(mean: F32Array) -> F32Array:
     # The temporaries are reused in place: fewer full-frame passes through memory.
     mag = cv2.magnitude(gx, gy, gx)
     return np.asarray(cv2.dilate(mag, _DILATE_3X3, dst=gy), dtype=np.float32)
+
+
+def edge_in(bg: BackgroundModel, box: BoxXYXY) -> F32Array:
+    """(y1 - y0, x1 - x0) float32 gradient magnitude of the background inside box.
+
+    The stored map's crop when there is one; else gradient_magnitude of the mean around the
+    box (EDGE_MARGIN_PX more on each side, within the frame), cropped: the same values as
+    the whole frame's map (both filters are 3x3 and reflect at the frame's own border only).
+    """
+    x0, y0, x1, y1 = box
+    if bg.edge is not None:
+        return bg.edge[y0:y1, x0:x1]
+    w, h = bg.size_wh
+    m = EDGE_MARGIN_PX
+    a0, b0, a1, b1 = max(0, x0 - m), max(0, y0 - m), min(w, x1 + m), min(h, y1 + m)
+    local = gradient_magnitude(bg.mean[b0:b1, a0:a1])
+    return local[y0 - b0 : y1 - b0, x0 - a0 : x1 - a0]
+
+
+def with_edge(bg: BackgroundModel) -> BackgroundModel:
+    """bg with its whole-frame edge map (computed once per background, for whole-frame
+    searches; bg itself if it has one)."""
+    return bg if bg.edge is not None else replace(bg, edge=gradient_magnitude(bg.mean))
 
 
 def with_noise(bg: BackgroundModel, measured_sigma: float, weight: float) -> BackgroundModel:

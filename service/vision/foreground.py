@@ -17,6 +17,8 @@ from service.vision.background import F32Array, U8Array, robust_noise_sigma
 
 __all__ = ["ForegroundMask", "difference", "foreground_mask", "robust_noise_sigma"]
 
+_CLOSE_3X3 = np.ones((3, 3), np.uint8)
+
 
 @dataclass(frozen=True, slots=True)
 class ForegroundMask:
@@ -33,7 +35,8 @@ class ForegroundMask:
 
 def difference(gray: U8Array, bg_mean: F32Array) -> F32Array:
     """Signed difference gray - bg in grey levels; both (h, w), result float32 (h, w)."""
-    return np.asarray(cv2.subtract(gray.astype(np.float32), bg_mean), dtype=np.float32)
+    # One pass, the uint8 frame converted on the fly (bit-identical to converting it first).
+    return np.asarray(cv2.subtract(gray, bg_mean, dtype=cv2.CV_32F), dtype=np.float32)
 
 
 def foreground_mask(  # noqa: PLR0917 - the thresholds read best in this order
@@ -56,16 +59,20 @@ def foreground_mask(  # noqa: PLR0917 - the thresholds read best in this order
     Clean-up: a 3x3 closing joins the pixels of a thin, broken wing line (opening would erase a
     one-pixel wing far away); isolated noise pixels are dropped later by component size.
     """
-    thr = max(k_sigma * noise_sigma, min_threshold)
-    absd = np.abs(diff)
+    thr = float(max(k_sigma * noise_sigma, min_threshold))
+    # Each full-size temporary is written in place (the same float32 operations, in the same
+    # order, as the plain expressions |diff - blur(diff)| - shake_px * edge > thr).
     if highpass_px > 1:
         # Drifting clouds leave broad, smooth residuals; the aircraft is small and sharp.
         k = int(highpass_px) | 1
-        absd = np.abs(diff - cv2.blur(diff, (k, k), borderType=cv2.BORDER_REFLECT))
+        absd = np.asarray(cv2.blur(diff, (k, k), borderType=cv2.BORDER_REFLECT), np.float32)
+        np.subtract(diff, absd, out=absd)
+        np.abs(absd, out=absd)
+    else:
+        absd = np.abs(diff)
     if edge is not None and shake_px > 0:
-        absd = absd - shake_px * edge
-    mask = np.where(absd > thr, np.uint8(255), np.uint8(0)).astype(np.uint8)
-    mask = np.asarray(
-        cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)), dtype=np.uint8
-    )
+        absd -= np.multiply(edge, np.float32(shake_px))
+    # Compared in float32, as numpy compares a float32 array with a Python float.
+    raw = cv2.compare(absd, np.full(1, np.float32(thr), np.float64), cv2.CMP_GT)
+    mask = np.asarray(cv2.morphologyEx(raw, cv2.MORPH_CLOSE, _CLOSE_3X3), dtype=np.uint8)
     return ForegroundMask(diff, mask, float(thr), origin_xy)

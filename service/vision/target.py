@@ -23,6 +23,9 @@ FloatArray = npt.NDArray[np.float64]
 MAX_COMPONENTS = 16
 # Score bonus of a candidate that agrees with a tentative track.
 PREFER_BONUS = 2.0
+# _drop_specks: components up to this size are found from neighbour counts, not labelling.
+SPECK_FILTER_MAX_PX = 3
+_BOX_3X3 = np.ones((3, 3), np.uint8)
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,13 +103,33 @@ def _principal_extremes(pix: FloatArray) -> tuple[FloatArray, float, float]:
 
 
 def _drop_specks(mask: npt.NDArray[np.uint8], min_pixels: int) -> npt.NDArray[np.uint8]:
-    """The mask without components smaller than min_pixels (isolated noise pixels)."""
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    if n <= 1:
+    """The mask (0/255) without its 8-connected components of fewer than min_pixels pixels.
+
+    Up to 3 pixels from the neighbour counts (a few 3x3 filters instead of a labelling pass
+    and a per-pixel gather): a pixel with no 8-neighbour is a component of one; one with a
+    single neighbour that itself has a single neighbour, of two; any other, of three or more.
+    """
+    if min_pixels <= 1:
         return mask
-    keep = stats[:, cv2.CC_STAT_AREA] >= min_pixels
-    keep[0] = False
-    return np.where(keep[labels], np.uint8(255), np.uint8(0)).astype(np.uint8)
+    if min_pixels > SPECK_FILTER_MAX_PX:
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if n <= 1:
+            return mask
+        keep = stats[:, cv2.CC_STAT_AREA] >= min_pixels
+        keep[0] = False
+        return np.where(keep[labels], np.uint8(255), np.uint8(0)).astype(np.uint8)
+    on = cv2.threshold(mask, 0, 1, cv2.THRESH_BINARY)[1]
+    # count: the pixel itself and its mask neighbours (0 off the mask), 0..9.
+    count = cv2.boxFilter(on, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    count = cv2.multiply(count, on)
+    two_plus = cv2.threshold(count, 1, 255, cv2.THRESH_BINARY)[1]
+    if min_pixels == 2:
+        return np.asarray(two_plus, dtype=np.uint8)
+    three_plus = cv2.threshold(count, 2, 255, cv2.THRESH_BINARY)[1]
+    # A pixel with one neighbour belongs to 3+ pixels when that neighbour has more than one.
+    near_three = cv2.threshold(cv2.dilate(count, _BOX_3X3), 2, 255, cv2.THRESH_BINARY)[1]
+    kept = cv2.bitwise_or(three_plus, cv2.bitwise_and(two_plus, near_three))
+    return np.asarray(kept, dtype=np.uint8)
 
 
 def find_candidates(
@@ -115,42 +138,52 @@ def find_candidates(
     """Connected components of the mask (joined over gaps up to link_px) worth measuring.
 
     A component is kept when it has at least min_pixels mask pixels and one pixel whose
-    |diff| exceeds high_threshold (hysteresis against noise).
+    |diff| exceeds high_threshold (hysteresis against noise). The mask is sparse: after the
+    labelling of the joined mask, everything is done on the list of its pixels (a joined
+    component is the union of the link squares around its pixels, so its box is theirs
+    grown by half the square, within the window).
     """
     clean = _drop_specks(fg.mask, min_pixels)
     k = max(1, link_px) | 1
     linked = cv2.dilate(clean, np.ones((k, k), np.uint8)) if k > 1 else clean
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(linked, connectivity=8)
+    n, labels = cv2.connectedComponents(linked, connectivity=8, ltype=cv2.CV_32S)
     if n <= 1:
         return []
-    absd = np.abs(fg.diff)
+    pts = cv2.findNonZero(clean)
+    if pts is None:
+        return []
+    xy = pts.reshape(-1, 2)  # (N, 2) int32 x, y in raster order
+    xs, ys = xy[:, 0], xy[:, 1]
+    lab = labels[ys, xs]
+    absd = np.abs(fg.diff[ys, xs])  # (N,) float32
     # Hysteresis: only components holding a pixel above the high threshold, strongest first.
-    strong = (absd > high_threshold) & (clean > 0)
+    strong = absd > high_threshold
     peaks = np.zeros(n, np.float32)
-    np.maximum.at(peaks, labels[strong].astype(np.intp), absd[strong])
+    np.maximum.at(peaks, lab[strong].astype(np.intp), absd[strong])
     peaks[0] = 0.0
     order = [int(i) for i in np.argsort(-peaks)[:MAX_COMPONENTS] if peaks[i] > 0]
     ox, oy = fg.origin_xy
+    hh, ww = fg.mask.shape
+    r = k // 2
     out: list[Candidate] = []
     for i in order:
-        x, y, w, h = (int(stats[i, j]) for j in range(4))
-        sub_l = labels[y : y + h, x : x + w] == i
-        sub_m = sub_l & (clean[y : y + h, x : x + w] > 0)
-        ys, xs = np.nonzero(sub_m)
-        if len(xs) < min_pixels:
+        sel = lab == i
+        cx, cy = xs[sel], ys[sel]
+        if len(cx) < min_pixels:
             continue
-        vals = absd[y : y + h, x : x + w][ys, xs]
-        peak = float(vals.max())
-        pix = np.column_stack([xs + x + ox, ys + y + oy]).astype(np.float64)
+        vals = absd[sel]
+        x0, y0 = max(0, int(cx.min()) - r), max(0, int(cy.min()) - r)
+        x1, y1 = min(ww, int(cx.max()) + r + 1), min(hh, int(cy.max()) + r + 1)
+        pix = np.column_stack([cx + ox, cy + oy]).astype(np.float64)
         tips, span, thick = _principal_extremes(pix)
         out.append(
             Candidate(
-                (x + ox, y + oy, x + w + ox, y + h + oy),
+                (x0 + ox, y0 + oy, x1 + ox, y1 + oy),
                 tips,
                 span,
                 thick,
                 float(vals.sum()),
-                peak,
+                float(vals.max()),
                 pix,
             )
         )

@@ -7,6 +7,7 @@ import pytest
 from service.vision.background import (
     BackgroundModel,
     coons_fill,
+    edge_in,
     gradient_magnitude,
     update_background,
 )
@@ -49,8 +50,8 @@ def test_running_average_outside_the_box_and_coons_inside(alpha: float) -> None:
     np.testing.assert_allclose(new.mean[outside], blend[outside], atol=1e-3)
     inside = coons_fill(blend[20:50, 40:75].astype(np.float32))
     np.testing.assert_allclose(new.mean[20:50, 40:75], inside, atol=1e-3)
-    assert new.edge is not None
-    np.testing.assert_allclose(new.edge, _reference_edge(new.mean), atol=1e-4)
+    # The edge map is taken when needed, from the new mean.
+    np.testing.assert_allclose(edge_in(new, (0, 0, W, H)), _reference_edge(new.mean), atol=1e-4)
     assert new.frames_since_update == 0 and new.noise_sigma == bg.noise_sigma
     assert np.array_equal(bg.mean, mean0) and edge0 is not None
     assert bg.edge is not None and np.array_equal(bg.edge, edge0)
@@ -61,3 +62,4 @@ def test_freeze_keeps_the_old_background_in_the_box() -> None:
     new = update_background(bg, gray, 0.5, ((10, 10, 30, 25),), fill="freeze")
     assert np.array_equal(new.mean[10:25, 10:30], bg.mean[10:25, 10:30])
     assert not np.array_equal(new.mean[30:, 30:], bg.mean[30:, 30:])
+

@@ -1,0 +1,110 @@
+"""Candidate extraction (paper B section 2.1, step 3): specks dropped, gaps linked, boxes,
+hysteresis; the sparse implementation checked against plain labelling."""
+
+import cv2
+import numpy as np
+import pytest
+
+from service.vision.foreground import ForegroundMask
+from service.vision.target import _drop_specks, find_candidates
+
+
+def _by_labelling(mask: np.ndarray, min_pixels: int) -> np.ndarray:
+    """The reference: label the 8-connected components and keep those of min_pixels+."""
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_pixels
+    keep[0] = False
+    return np.where(keep[labels], 255, 0).astype(np.uint8)
+
+
+def _mask(pixels: list[tuple[int, int]], shape: tuple[int, int] = (12, 16)) -> np.ndarray:
+    m = np.zeros(shape, np.uint8)
+    for y, x in pixels:
+        m[y, x] = 255
+    return m
+
+
+@pytest.mark.parametrize(
+    ("pixels", "kept_at_3"),
+    [
+        ([(5, 5)], False),
+        ([(5, 5), (5, 6)], False),
+        ([(5, 5), (6, 6)], False),
+        ([(0, 0), (1, 1)], False),
+        ([(5, 5), (6, 6), (7, 7)], True),
+        ([(5, 5), (5, 6), (6, 6)], True),
+        ([(11, 15), (11, 14), (10, 15)], True),
+        ([(5, 5), (5, 7)], False),
+    ],
+    ids=["one", "pair", "diagonal-pair", "corner-pair", "diagonal-three", "L", "corner-L", "gap"],
+)
+def test_specks_below_three_pixels_are_dropped(
+    pixels: list[tuple[int, int]], kept_at_3: bool
+) -> None:
+    m = _mask(pixels)
+    out = _drop_specks(m, 3)
+    assert np.array_equal(out, m if kept_at_3 else np.zeros_like(m))
+
+
+@pytest.mark.parametrize("min_pixels", [1, 2, 3, 4, 6])
+@pytest.mark.parametrize("density", [0.01, 0.1, 0.3, 0.6])
+def test_speck_filter_equals_labelling(min_pixels: int, density: float) -> None:
+    rng = np.random.default_rng(int(100 * density) + min_pixels)
+    for _ in range(20):
+        h, w = (int(v) for v in rng.integers(1, 60, 2))
+        m = ((rng.random((h, w)) < density) * 255).astype(np.uint8)
+        assert np.array_equal(_drop_specks(m, min_pixels), _by_labelling(m, min_pixels))
+
+
+def test_candidates_link_gaps_and_keep_only_strong_components() -> None:
+    h, w = 40, 60
+    m = np.zeros((h, w), np.uint8)
+    diff = np.zeros((h, w), np.float32)
+    # A broken wing line: two pieces 3 pixels apart (joined by the 5-pixel link square).
+    m[20, 10:25] = m[20, 28:40] = 255
+    diff[20, 10:40] = 12.0
+    diff[20, 30] = 30.0
+    # A weak blob: never above the high threshold (hysteresis drops it).
+    m[5:8, 50:53] = 255
+    diff[5:8, 50:53] = 6.0
+    # A speck: dropped before linking, so it neither joins nor counts.
+    m[23, 26] = 255
+    diff[23, 26] = 50.0
+    cands = find_candidates(ForegroundMask(diff, m, 4.0, (100, 200)), 3, 9.0, 5)
+    assert len(cands) == 1
+    c = cands[0]
+    # The box of the linked component: the pixels' box grown by the link half (2 px).
+    assert c.bbox_xyxy == (100 + 8, 200 + 18, 100 + 42, 200 + 23)
+    assert len(c.pixels_uv) == 27
+    assert c.peak == 30.0 and c.mass == pytest.approx(26 * 12.0 + 30.0)
+    np.testing.assert_allclose(c.crude_tips_uv, [[110.0, 220.0], [139.0, 220.0]])
+    assert c.span_px == pytest.approx(30.0) and c.thickness_px == pytest.approx(1.0)
+
+
+def test_box_is_clipped_to_the_window() -> None:
+    m = np.zeros((10, 10), np.uint8)
+    m[0, 0:6] = 255
+    diff = np.where(m > 0, 20.0, 0.0).astype(np.float32)
+    (c,) = find_candidates(ForegroundMask(diff, m, 4.0, (0, 0)), 3, 9.0, 5)
+    assert c.bbox_xyxy == (0, 0, 8, 3)
+
+
+def test_cutting_the_window_around_a_box_keeps_the_candidates() -> None:
+    # The gated chain hands find_candidates only its expected box, grown by the link half:
+    # the same candidates as the whole window with everything outside the box cleared.
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        h, w = 80, 120
+        m = ((rng.random((h, w)) < 0.08) * 255).astype(np.uint8)
+        diff = rng.normal(0.0, 8.0, (h, w)).astype(np.float32)
+        x0, y0 = (int(v) for v in rng.integers(0, 40, 2))
+        x1, y1 = x0 + int(rng.integers(5, 70)), y0 + int(rng.integers(5, 40))
+        inside = np.zeros_like(m)
+        inside[y0:y1, x0:x1] = m[y0:y1, x0:x1]
+        whole = find_candidates(ForegroundMask(diff, inside, 4.0, (30, 40)), 3, 9.0, 5)
+        a0, b0, a1, b1 = max(0, x0 - 2), max(0, y0 - 2), min(w, x1 + 2), min(h, y1 + 2)
+        cut = ForegroundMask(diff[b0:b1, a0:a1], inside[b0:b1, a0:a1], 4.0, (30 + a0, 40 + b0))
+        part = find_candidates(cut, 3, 9.0, 5)
+        assert [c.bbox_xyxy for c in part] == [c.bbox_xyxy for c in whole]
+        for p, q in zip(part, whole, strict=True):
+            assert np.array_equal(p.pixels_uv, q.pixels_uv) and p.mass == q.mass
