@@ -177,10 +177,16 @@ def coons_fill(patch: F32Array) -> F32Array:
 
 def gradient_magnitude(mean: F32Array) -> F32Array:
     """(H, W) float32 |grad| of the background (grey levels per pixel, max over 3x3)."""
-    gx = cv2.Sobel(mean, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-    gy = cv2.Sobel(mean, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    gx = np.asarray(cv2.Sobel(mean, cv2.CV_32F, 1, 0, ksize=3, scale=0.125), np.float32)
+    gy = np.asarray(cv2.Sobel(mean, cv2.CV_32F, 0, 1, ksize=3, scale=0.125), np.float32)
+    # numpy's IEEE float32 operations, not cv2.magnitude: its vectorised and scalar paths
+    # differ in the last bit and which one a pixel takes depends on the array's memory
+    # alignment, so the same frames gave different masks (and track CSVs) from run to run.
     # The temporaries are reused in place: fewer full-frame passes through memory.
-    mag = cv2.magnitude(gx, gy, gx)
+    np.multiply(gx, gx, out=gx)
+    np.multiply(gy, gy, out=gy)
+    np.add(gx, gy, out=gx)
+    mag = np.sqrt(gx, out=gx)
     return np.asarray(cv2.dilate(mag, _DILATE_3X3, dst=gy), dtype=np.float32)
 
 

@@ -10,6 +10,7 @@ from service.vision.background import (
     edge_in,
     gradient_magnitude,
     update_background,
+    with_edge,
 )
 
 H, W = 90, 160
@@ -63,3 +64,21 @@ def test_freeze_keeps_the_old_background_in_the_box() -> None:
     assert np.array_equal(new.mean[10:25, 10:30], bg.mean[10:25, 10:30])
     assert not np.array_equal(new.mean[30:, 30:], bg.mean[30:, 30:])
 
+
+@pytest.mark.parametrize(
+    "box",
+    [(40, 20, 75, 50), (0, 0, 12, 9), (150, 80, 160, 90), (0, 30, 160, 31), (1, 1, 3, 3)],
+    ids=["inside", "top-left", "bottom-right", "one-row", "tiny"],
+)
+def test_edge_of_a_window_equals_the_whole_maps_crop(box: tuple[int, int, int, int]) -> None:
+    # A gated frame takes the edge map only in its window: it must be the same values as
+    # the whole frame's map there, at the frame's border too.
+    bg, _ = _model(3)
+    lazy = BackgroundModel(bg.mean, bg.noise_sigma, 0, None)
+    x0, y0, x1, y1 = box
+    whole = gradient_magnitude(bg.mean)
+    assert np.array_equal(edge_in(lazy, box), whole[y0:y1, x0:x1])
+    assert np.array_equal(edge_in(bg, box), whole[y0:y1, x0:x1])
+    full = with_edge(lazy)
+    assert full.edge is not None and np.array_equal(full.edge, whole)
+    assert lazy.edge is None and with_edge(full) is full
