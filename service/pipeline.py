@@ -298,7 +298,10 @@ def _expectation(
     uv = project_points(state.cam, pos.reshape(1, 3))[0]
     range_m = float(np.linalg.norm(pos))
     span_px = math.sqrt(state.cam.fx * state.cam.fy) * state.cfg.wingspan_m / range_m
-    # Position uncertainty in pixels widens the window when coasting.
+    # Position uncertainty in pixels widens the window when coasting: the covariance carried
+    # into the image (pinhole Jacobian). The range's own variance, which dominates far away,
+    # hardly moves the image point: counted in full it made the window nearly the whole frame
+    # at 1.3-1.9 km (and every gated frame as costly as a search).
     sig_px = math.sqrt(float(np.trace(pred.cov_cam_m2))) * state.cam.fx / range_m
     slack = 4.0 + 3.0 * min(sig_px, 200.0)
     half = state.cfg.gate_scale * span_px + state.cfg.gate_margin_px + slack
@@ -310,6 +313,16 @@ def _expectation(
     # The span changes by a percent or so per frame; allow for the crude (mask) span's noise.
     ratio = state.cfg.span_ratio + state.cfg.span_slack_px / max(span_px, 1.0)
     return Expectation(uv, span_px, half, slack, ratio), (x0, y0, x1, y1)
+
+
+def _image_sigma_px(
+    cam: CameraIntrinsics, pos_cam_m: npt.NDArray[np.float64], cov_cam_m2: npt.NDArray[np.float64]
+) -> float:
+    """sqrt(trace(J P J^T)) in pixels: the position covariance P (3, 3) carried into the image
+    by the pinhole Jacobian J (2, 3) of (u, v) = (fx x / z, fy y / z) at pos_cam_m (3,)."""
+    x, y, z = (float(v) for v in pos_cam_m)
+    jac = np.array([[cam.fx / z, 0.0, -cam.fx * x / z**2], [0.0, cam.fy / z, -cam.fy * y / z**2]])
+    return math.sqrt(max(float(np.trace(jac @ cov_cam_m2 @ jac.T)), 0.0))
 
 
 def _span_bounds(state: ChainState, width_px: int) -> tuple[float, float]:
@@ -407,8 +420,13 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     sigma = max(noise, 0.5)
     fg = _foreground(bg, diff, (x0, y0, x1, y1), sigma, cfg, expect)
     high = max(cfg.k_sigma_high * sigma, cfg.min_threshold * cfg.k_sigma_high / cfg.k_sigma)
-    cands = find_candidates(fg, cfg.min_pixels, high, cfg.link_px)
-    target = select_target(cands, _span_bounds(state, w), expect, high, prefer)
+    bounds = _span_bounds(state, w)
+    # The shortest span select_target can accept (find_candidates skips shorter blobs).
+    min_span = bounds[0]
+    if expect is not None:
+        min_span = max(min_span, max(expect.span_px, 1.0) / expect.max_span_ratio)
+    cands = find_candidates(fg, cfg.min_pixels, high, cfg.link_px, min_span)
+    target = select_target(cands, bounds, expect, high, prefer)
     if target is None:
         return None, None, noise, None
     meas = _measure_tips(diff, (x0, y0), target, sigma, cfg, expect)

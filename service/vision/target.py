@@ -26,6 +26,8 @@ PREFER_BONUS = 2.0
 # _drop_specks: components up to this size are found from neighbour counts, not labelling.
 SPECK_FILTER_MAX_PX = 3
 _BOX_3X3 = np.ones((3, 3), np.uint8)
+# find_candidates' span bound, relaxed for the rounding of the tips' means.
+SPAN_BOUND_SLACK = 1.0 - 1e-9
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,12 +135,21 @@ def _drop_specks(mask: npt.NDArray[np.uint8], min_pixels: int) -> npt.NDArray[np
 
 
 def find_candidates(
-    fg: ForegroundMask, min_pixels: int, high_threshold: float, link_px: int
+    fg: ForegroundMask,
+    min_pixels: int,
+    high_threshold: float,
+    link_px: int,
+    min_span_px: float = 0.0,
 ) -> list[Candidate]:
     """Connected components of the mask (joined over gaps up to link_px) worth measuring.
 
     A component is kept when it has at least min_pixels mask pixels and one pixel whose
-    |diff| exceeds high_threshold (hysteresis against noise). The mask is sparse: after the
+    |diff| exceeds high_threshold (hysteresis against noise). min_span_px: a component
+    whose pixels' box diagonal + 1 is shorter cannot have that span (its crude tips lie in
+    the box) and is not measured (score_candidate would reject it; the components examined
+    are still the MAX_COMPONENTS strongest, so the choice among the others does not change:
+    a gated window holds a dozen noise blobs, each as costly as the aircraft). The mask is
+    sparse: after the
     labelling of the joined mask, everything is done on the list of its pixels (a joined
     component is the union of the link squares around its pixels, so its box is theirs
     grown by half the square, within the window).
@@ -171,9 +182,12 @@ def find_candidates(
         cx, cy = xs[sel], ys[sel]
         if len(cx) < min_pixels:
             continue
+        a0, b0, a1, b1 = int(cx.min()), int(cy.min()), int(cx.max()), int(cy.max())
+        if math.hypot(a1 - a0, b1 - b0) + 1.0 < min_span_px * SPAN_BOUND_SLACK:
+            continue
         vals = absd[sel]
-        x0, y0 = max(0, int(cx.min()) - r), max(0, int(cy.min()) - r)
-        x1, y1 = min(ww, int(cx.max()) + r + 1), min(hh, int(cy.max()) + r + 1)
+        x0, y0 = max(0, a0 - r), max(0, b0 - r)
+        x1, y1 = min(ww, a1 + r + 1), min(hh, b1 + r + 1)
         pix = np.column_stack([cx + ox, cy + oy]).astype(np.float64)
         tips, span, thick = _principal_extremes(pix)
         out.append(
