@@ -298,11 +298,15 @@ def _expectation(
     uv = project_points(state.cam, pos.reshape(1, 3))[0]
     range_m = float(np.linalg.norm(pos))
     span_px = math.sqrt(state.cam.fx * state.cam.fy) * state.cfg.wingspan_m / range_m
-    # Position uncertainty in pixels widens the window when coasting: the covariance carried
-    # into the image (pinhole Jacobian). The range's own variance, which dominates far away,
-    # hardly moves the image point: counted in full it made the window nearly the whole frame
-    # at 1.3-1.9 km (and every gated frame as costly as a search).
+    # Position uncertainty in pixels widens the window when coasting: the whole position
+    # sigma at the range, but at most the covariance carried into the image (pinhole
+    # Jacobian) plus one predicted span. The range's own variance, which dominates far away,
+    # hardly moves the image point: counted in full it made the window nearly the whole
+    # frame at 1.3-1.9 km (every gated frame as costly as a search). Nearer, where the whole
+    # sigma is below a span, the window is as before (measured: the image covariance alone,
+    # a few pixels there, lost the track in coasting spells that the wider window bridges).
     sig_px = math.sqrt(float(np.trace(pred.cov_cam_m2))) * state.cam.fx / range_m
+    sig_px = min(sig_px, _image_sigma_px(state.cam, pos, pred.cov_cam_m2) + span_px)
     slack = 4.0 + 3.0 * min(sig_px, 200.0)
     half = state.cfg.gate_scale * span_px + state.cfg.gate_margin_px + slack
     w, h = size_wh

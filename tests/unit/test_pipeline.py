@@ -8,6 +8,7 @@ from service.frame import Frame
 from service.pipeline import (
     ChainConfig,
     ChainState,
+    _image_sigma_px,
     _keep_old_inside,
     initial_state,
     reset_background,
@@ -170,3 +171,16 @@ def test_reinitialised_background_keeps_the_old_one_inside_the_track_box() -> No
     assert _keep_old_inside(fresh, old, None) is fresh
     # away from the border the fresh background is kept whole
     assert _keep_old_inside(fresh, old, (10, 5, 30, 12)) is fresh
+
+
+def test_image_sigma_ignores_the_range_variance_along_the_line_of_sight() -> None:
+    # The gate's slack comes from the position covariance carried into the image: a range
+    # uncertainty along the line of sight does not move the image point, a lateral one does.
+    on_axis = np.array([0.0, 0.0, 1000.0])
+    along = np.diag([0.0, 0.0, 100.0**2])
+    assert _image_sigma_px(CAM, on_axis, along) == pytest.approx(0.0, abs=1e-9)
+    lateral = np.diag([2.0**2, 0.0, 0.0])
+    assert _image_sigma_px(CAM, on_axis, lateral) == pytest.approx(2.0 * CAM.fx / 1000.0)
+    # Off axis, the range error moves the point along the image ray by x/z per metre.
+    off = np.array([100.0, 0.0, 1000.0])
+    assert _image_sigma_px(CAM, off, along) == pytest.approx(CAM.fx * 100.0 * 100.0 / 1000.0**2)

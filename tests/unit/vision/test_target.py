@@ -108,3 +108,17 @@ def test_cutting_the_window_around_a_box_keeps_the_candidates() -> None:
         assert [c.bbox_xyxy for c in part] == [c.bbox_xyxy for c in whole]
         for p, q in zip(part, whole, strict=True):
             assert np.array_equal(p.pixels_uv, q.pixels_uv) and p.mass == q.mass
+
+
+def test_blobs_shorter_than_the_shortest_acceptable_span_are_not_measured() -> None:
+    m = np.zeros((40, 60), np.uint8)
+    m[10, 5:25] = 255  # 20 px long: its pixels' box diagonal + 1 = 20
+    m[30, 40:45] = 255  # 5 px long
+    diff = np.where(m > 0, 20.0, 0.0).astype(np.float32)
+    fg = ForegroundMask(diff, m, 4.0, (0, 0))
+    assert len(find_candidates(fg, 3, 9.0, 1)) == 2
+    (c,) = find_candidates(fg, 3, 9.0, 1, min_span_px=10.0)
+    assert c.span_px == pytest.approx(20.0)
+    # the bound is the blob's extent: a 20-px blob is still measured at exactly 20
+    assert len(find_candidates(fg, 3, 9.0, 1, min_span_px=20.0)) == 1
+    assert find_candidates(fg, 3, 9.0, 1, min_span_px=20.5) == []
