@@ -10,7 +10,8 @@ frames (default 240), decodes every frame into memory first, then times `step` a
 
 Prints median and p99 in milliseconds of wall time, and the median of the process's CPU
 time per step (less sensitive to other jobs on a shared machine; it includes OpenCV's own
-worker threads). Figures only; no assertion. --renders DIR keeps the renders in DIR and
+worker threads) and the 1-minute load average before and after (other jobs on a shared
+machine). Figures only; no assertion. --renders DIR keeps the renders in DIR and
 reuses them on the next run (same scenario, frames, start range and seed); --start-range-m
 starts the approach closer (the default, 3 km, is mostly acquisition of a ~10 px target).
 """
@@ -18,6 +19,7 @@ starts the approach closer (the default, 3 km, is mostly acquisition of a ~10 px
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -84,6 +86,7 @@ def main() -> int:
     ap.add_argument("--renders", type=Path, help="keep (and reuse) the renders in this folder")
     ap.add_argument("--start-range-m", type=float, help="range at the start of the approach")
     args = ap.parse_args()
+    print(f"load average (1 min) {os.getloadavg()[0]:.2f} before")
     print(f"{'video':>10} {'mode':>10} {'frames':>7} {'median ms':>10} {'p99 ms':>8} {'cpu ms':>7}")
     with tempfile.TemporaryDirectory() as tmp:
         root = args.renders if args.renders is not None else Path(tmp)
@@ -102,6 +105,7 @@ def main() -> int:
                     f"{label:>10} {mode:>10} {len(t):>7} {np.median(t):>10.2f} "
                     f"{np.percentile(t, 99):>8.2f} {np.median(c):>7.2f}"
                 )
+    print(f"load average (1 min) {os.getloadavg()[0]:.2f} after")
     return 0
 
 

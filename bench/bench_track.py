@@ -1,18 +1,23 @@
 """`track` time vs pure decode time on a 720p mp4v video (issue 2: ratio <= 1.5).
 
     .venv/bin/python bench/bench_track.py [--video FILE --camera FILE] [--frames N] [--repeat K]
+                                          [--start-range-m M]
 
 Without --video, renders the simulator's approach (`runway-tracker simulate approach
---frames N`, 1280x720 mp4v) into a temporary folder first. Prints the decode-only time
+--frames N`, 1280x720 mp4v; --start-range-m starts it nearer: the default 3 km is all
+whole-frame search, a start at 800 m is tracked from the first second) into a temporary
+folder first. Prints the decode-only time
 (OpenCV read loop through service.adapters.sources.VideoFileSource), the `track` time (the
 same decode + the core chain + the CSV, as the CLI runs it) and their ratio. With
 --repeat K, both are run K times in turn and the fastest of each is printed (other jobs on a
-shared machine only ever add time). Figures only.
+shared machine only ever add time). The 1-minute load average is printed before and after
+(other jobs on a shared machine). Figures only.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -60,7 +65,9 @@ def main() -> int:
     ap.add_argument("--camera", type=Path)
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--repeat", type=int, default=1, help="runs of each; the fastest is shown")
+    ap.add_argument("--start-range-m", type=float, help="range at the start of the rendered clip")
     args = ap.parse_args()
+    load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         video, camera = args.video, args.camera
         if video is None:
@@ -78,6 +85,11 @@ def main() -> int:
                     str(args.frames),
                     "--seed",
                     "1",
+                    *(
+                        ()
+                        if args.start_range_m is None
+                        else ("--start-range-m", str(args.start_range_m))
+                    ),
                 ],
                 check=True,
                 capture_output=True,
@@ -101,6 +113,7 @@ def main() -> int:
     print(f"  of which start-up (python + imports) {t_import:.2f} s")
     print(f"ratio track / decode            {t_trk / t_dec:5.2f}")
     print(f"ratio without start-up          {(t_trk - t_import) / t_dec:5.2f}")
+    print(f"load average (1 min)            {load0:.2f} before, {os.getloadavg()[0]:.2f} after")
     return 0
 
 

@@ -780,7 +780,16 @@ def _maybe_update_background(
     fill = "coons" if cfg.keep_fill == "aircraft" else cfg.keep_fill
     new = update_background(bg, gray, alpha, boxes, fill)
     if keep is not None and region is not None:
-        new = keep_region(new, bg, gray, keep, region)
+        # keep_region on the box alone (it copies the whole mean it is given); new.mean is
+        # this refresh's own array, seen by no one yet, so the box is written back into it.
+        x0, y0, x1, y1 = keep
+        box = (0, 0, x1 - x0, y1 - y0)
+        inner = keep_region(
+            BackgroundModel(new.mean[y0:y1, x0:x1], new.noise_sigma),
+            BackgroundModel(bg.mean[y0:y1, x0:x1], bg.noise_sigma),
+            gray[y0:y1, x0:x1], box, region,
+        )  # fmt: skip
+        new.mean[y0:y1, x0:x1] = inner.mean
     # Noise from a 4x sub-sample (the estimator sub-samples anyway): a fraction of the cost.
     fresh = robust_noise_sigma(difference(gray[::4, ::4], new.mean[::4, ::4]), step=1)
     return BackgroundModel(new.mean, 0.7 * sigma + 0.3 * fresh, 0, new.edge)
