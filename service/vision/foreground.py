@@ -60,18 +60,16 @@ def foreground_mask(  # noqa: PLR0917 - the thresholds read best in this order
     one-pixel wing far away); isolated noise pixels are dropped later by component size.
     """
     thr = float(max(k_sigma * noise_sigma, min_threshold))
-    # Each full-size temporary is written in place (the same float32 operations, in the same
-    # order, as the plain expressions |diff - blur(diff)| - shake_px * edge > thr).
+    # OpenCV's single-pass absdiff / multiply / subtract: the same IEEE float32 operations,
+    # in the same order, as numpy's |diff - blur(diff)| - shake_px * edge (bit-identical).
     if highpass_px > 1:
         # Drifting clouds leave broad, smooth residuals; the aircraft is small and sharp.
         k = int(highpass_px) | 1
-        absd = np.asarray(cv2.blur(diff, (k, k), borderType=cv2.BORDER_REFLECT), np.float32)
-        np.subtract(diff, absd, out=absd)
-        np.abs(absd, out=absd)
+        absd = cv2.absdiff(diff, cv2.blur(diff, (k, k), borderType=cv2.BORDER_REFLECT))
     else:
         absd = np.abs(diff)
     if edge is not None and shake_px > 0:
-        absd -= np.multiply(edge, np.float32(shake_px))
+        absd = cv2.subtract(absd, cv2.multiply(edge, np.full(1, np.float32(shake_px), np.float64)))
     # Compared in float32, as numpy compares a float32 array with a Python float.
     raw = cv2.compare(absd, np.full(1, np.float32(thr), np.float64), cv2.CMP_GT)
     mask = np.asarray(cv2.morphologyEx(raw, cv2.MORPH_CLOSE, _CLOSE_3X3), dtype=np.uint8)
