@@ -10,10 +10,13 @@ Stages: background -> difference -> noise-derived threshold -> mask -> target se
 sub-pixel wing tips -> pinhole range and position -> track stage (replaceable, see
 service/tracking/tracker.py).
 
-Speed: once tracking, only a gated window around the prediction is converted to grey,
-differenced and searched; the full-frame background is refreshed every
-`bg_update_every` frames (with the equivalent blending weight), so the per-frame cost does not
-grow with the image size.
+Speed: once tracking, only a gated window around the prediction is converted to grey and
+differenced, and the mask, its components and the background's edge map are taken only in
+the box the predicted aircraft can occupy (plus the reach of the filters); every
+confirmed_full_every-th frame searches the whole frame. The full-frame background is
+refreshed every `bg_update_every` frames (with the equivalent blending weight); its edge map
+is computed whole only when a whole-frame search needs it. So the per-frame cost while
+tracking hardly grows with the image size (bench/bench_core.py prints it).
 """
 
 from __future__ import annotations
