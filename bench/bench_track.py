@@ -8,7 +8,8 @@ Without --video, renders the simulator's approach (`runway-tracker simulate appr
 whole-frame search, a start at 800 m is tracked from the first second) into a temporary
 folder first. Prints the decode-only time
 (OpenCV read loop through service.adapters.sources.VideoFileSource), the `track` time (the
-same decode + the core chain + the CSV, as the CLI runs it) and their ratio. With
+same decode + the core chain + the CSV, as the CLI runs it) and their ratio, in wall time
+and in CPU time (all threads; less sensitive to other jobs on a shared machine). With
 --repeat K, both are run K times in turn and the fastest of each is printed (other jobs on a
 shared machine only ever add time). The 1-minute load average is printed before and after
 (other jobs on a shared machine). Figures only.
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -27,17 +29,24 @@ from pathlib import Path
 from service.adapters.sources import VideoFileSource
 
 
-def decode_only(video: Path) -> tuple[int, float]:
-    t0 = time.perf_counter()
+def decode_only(video: Path) -> tuple[int, float, float]:
+    """(frames, wall s, CPU s of this process, all its threads)."""
+    t0, c0 = time.perf_counter(), time.process_time()
     n = 0
     with VideoFileSource(video) as src:
         while src.read() is not None:
             n += 1
-    return n, time.perf_counter() - t0
+    return n, time.perf_counter() - t0, time.process_time() - c0
 
 
-def track(video: Path, camera: Path, out: Path) -> float:
-    t0 = time.perf_counter()
+def _children_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def track(video: Path, camera: Path, out: Path) -> tuple[float, float]:
+    """(wall s, CPU s) of one `track` run in a child process."""
+    t0, c0 = time.perf_counter(), _children_cpu_s()
     subprocess.run(
         [
             sys.executable,
@@ -56,7 +65,7 @@ def track(video: Path, camera: Path, out: Path) -> float:
         check=True,
         capture_output=True,
     )
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, _children_cpu_s() - c0
 
 
 def main() -> int:
@@ -97,22 +106,25 @@ def main() -> int:
             video, camera = d / "video.mp4", d / "camera.yaml"
         if camera is None:
             ap.error("--camera is required with --video")
-        t_dec = t_import = t_trk = float("inf")
+        t_dec = t_import = t_trk = c_dec = c_trk = float("inf")
         n = 0
         for _ in range(max(1, args.repeat)):
-            n, dt = decode_only(video)
-            t_dec = min(t_dec, dt)
+            n, dt, dc = decode_only(video)
+            t_dec, c_dec = min(t_dec, dt), min(c_dec, dc)
             # Process start-up (imports) is part of what a user waits for; time it separately.
             t0 = time.perf_counter()
             subprocess.run([sys.executable, "-c", "import service.commands.track"], check=True)
             t_import = min(t_import, time.perf_counter() - t0)
-            t_trk = min(t_trk, track(video, camera, Path(tmp) / "track.csv"))
+            wall, cpu = track(video, camera, Path(tmp) / "track.csv")
+            t_trk, c_trk = min(t_trk, wall), min(c_trk, cpu)
     print(f"video            {video.name}: {n} frames")
     print(f"decode only      {t_dec:7.2f} s  ({1e3 * t_dec / n:6.2f} ms/frame)")
     print(f"track (CLI)      {t_trk:7.2f} s  ({1e3 * t_trk / n:6.2f} ms/frame)")
     print(f"  of which start-up (python + imports) {t_import:.2f} s")
     print(f"ratio track / decode            {t_trk / t_dec:5.2f}")
     print(f"ratio without start-up          {(t_trk - t_import) / t_dec:5.2f}")
+    # CPU time is less sensitive to other jobs than wall time (it counts OpenCV's threads).
+    print(f"CPU: decode {c_dec:.2f} s, track {c_trk:.2f} s, ratio {c_trk / c_dec:5.2f}")
     print(f"load average (1 min)            {load0:.2f} before, {os.getloadavg()[0]:.2f} after")
     return 0
 
