@@ -7,8 +7,10 @@ import pytest
 from service.vision.background import (
     BackgroundModel,
     coons_fill,
+    edge_in,
     gradient_magnitude,
     update_background,
+    with_edge,
 )
 
 H, W = 90, 160
@@ -49,8 +51,8 @@ def test_running_average_outside_the_box_and_coons_inside(alpha: float) -> None:
     np.testing.assert_allclose(new.mean[outside], blend[outside], atol=1e-3)
     inside = coons_fill(blend[20:50, 40:75].astype(np.float32))
     np.testing.assert_allclose(new.mean[20:50, 40:75], inside, atol=1e-3)
-    assert new.edge is not None
-    np.testing.assert_allclose(new.edge, _reference_edge(new.mean), atol=1e-4)
+    # The edge map is taken when needed, from the new mean.
+    np.testing.assert_allclose(edge_in(new, (0, 0, W, H)), _reference_edge(new.mean), atol=1e-4)
     assert new.frames_since_update == 0 and new.noise_sigma == bg.noise_sigma
     assert np.array_equal(bg.mean, mean0) and edge0 is not None
     assert bg.edge is not None and np.array_equal(bg.edge, edge0)
@@ -61,3 +63,22 @@ def test_freeze_keeps_the_old_background_in_the_box() -> None:
     new = update_background(bg, gray, 0.5, ((10, 10, 30, 25),), fill="freeze")
     assert np.array_equal(new.mean[10:25, 10:30], bg.mean[10:25, 10:30])
     assert not np.array_equal(new.mean[30:, 30:], bg.mean[30:, 30:])
+
+
+@pytest.mark.parametrize(
+    "box",
+    [(40, 20, 75, 50), (0, 0, 12, 9), (150, 80, 160, 90), (0, 30, 160, 31), (1, 1, 3, 3)],
+    ids=["inside", "top-left", "bottom-right", "one-row", "tiny"],
+)
+def test_edge_of_a_window_equals_the_whole_maps_crop(box: tuple[int, int, int, int]) -> None:
+    # A gated frame takes the edge map only in its window: it must be the same values as
+    # the whole frame's map there, at the frame's border too.
+    bg, _ = _model(3)
+    lazy = BackgroundModel(bg.mean, bg.noise_sigma, 0, None)
+    x0, y0, x1, y1 = box
+    whole = gradient_magnitude(bg.mean)
+    assert np.array_equal(edge_in(lazy, box), whole[y0:y1, x0:x1])
+    assert np.array_equal(edge_in(bg, box), whole[y0:y1, x0:x1])
+    full = with_edge(lazy)
+    assert full.edge is not None and np.array_equal(full.edge, whole)
+    assert lazy.edge is None and with_edge(full) is full
