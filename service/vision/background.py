@@ -175,18 +175,26 @@ def coons_fill(patch: F32Array) -> F32Array:
     return np.asarray(out, dtype=np.float32)
 
 
+def hypot32(gx: F32Array, gy: F32Array, *, in_place: bool = False) -> F32Array:
+    """sqrt(gx^2 + gy^2) in IEEE float32, bit-identical whatever the arrays' memory alignment.
+
+    Not cv2.magnitude: its vectorised and scalar paths differ in the last bit, and which one a
+    pixel takes depends on the alignment, so the same frames gave different masks (and track
+    CSVs) from run to run. in_place: gx and gy are overwritten (fewer full-frame passes).
+    """
+    if not in_place:
+        return np.sqrt(gx * gx + gy * gy)
+    np.multiply(gx, gx, out=gx)
+    np.multiply(gy, gy, out=gy)
+    np.add(gx, gy, out=gx)
+    return np.sqrt(gx, out=gx)
+
+
 def gradient_magnitude(mean: F32Array) -> F32Array:
     """(H, W) float32 |grad| of the background (grey levels per pixel, max over 3x3)."""
     gx = np.asarray(cv2.Sobel(mean, cv2.CV_32F, 1, 0, ksize=3, scale=0.125), np.float32)
     gy = np.asarray(cv2.Sobel(mean, cv2.CV_32F, 0, 1, ksize=3, scale=0.125), np.float32)
-    # numpy's IEEE float32 operations, not cv2.magnitude: its vectorised and scalar paths
-    # differ in the last bit and which one a pixel takes depends on the array's memory
-    # alignment, so the same frames gave different masks (and track CSVs) from run to run.
-    # The temporaries are reused in place: fewer full-frame passes through memory.
-    np.multiply(gx, gx, out=gx)
-    np.multiply(gy, gy, out=gy)
-    np.add(gx, gy, out=gx)
-    mag = np.sqrt(gx, out=gx)
+    mag = hypot32(gx, gy, in_place=True)
     return np.asarray(cv2.dilate(mag, _DILATE_3X3, dst=gy), dtype=np.float32)
 
 

@@ -20,6 +20,7 @@ from service.vision.background import (
     F32Array,
     U8Array,
     gradient_magnitude,
+    hypot32,
     robust_noise_sigma,
 )
 
@@ -75,9 +76,9 @@ def init_background_objects(gray: U8Array, k_sigma: float = 4.0) -> BackgroundMo
     sigma = robust_noise_sigma(fine)
     # Straight edges survive the 5x5 median (a thick wing at close range shows none there):
     # the gradient finds them.
-    gx = cv2.Sobel(frame, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-    gy = cv2.Sobel(frame, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
-    grad = np.asarray(cv2.magnitude(gx, gy), dtype=np.float32)
+    gx = np.asarray(cv2.Sobel(frame, cv2.CV_32F, 1, 0, ksize=3, scale=0.125), np.float32)
+    gy = np.asarray(cv2.Sobel(frame, cv2.CV_32F, 0, 1, ksize=3, scale=0.125), np.float32)
+    grad = hypot32(gx, gy)
     sharp = np.maximum(np.abs(fine), grad)  # (H, W) grey levels (per pixel)
     texture = (sharp > max(k_sigma * sigma, INIT_MIN_RESIDUAL)).astype(np.uint8)
     # Half resolution: joining and labelling cost a quarter, and boxes need no finer grid.

@@ -1,6 +1,7 @@
 """Background refresh (paper B section 2.1, step 1): the running average, the protected box,
 the edge map; the model given is never modified."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -9,6 +10,7 @@ from service.vision.background import (
     coons_fill,
     edge_in,
     gradient_magnitude,
+    hypot32,
     update_background,
     with_edge,
 )
@@ -82,3 +84,33 @@ def test_edge_of_a_window_equals_the_whole_maps_crop(box: tuple[int, int, int, i
     full = with_edge(lazy)
     assert full.edge is not None and np.array_equal(full.edge, whole)
     assert lazy.edge is None and with_edge(full) is full
+
+
+def _misaligned(a: np.ndarray, offset_bytes: int) -> np.ndarray:
+    """A copy of a whose buffer starts offset_bytes past a 64-byte boundary."""
+    buf = np.zeros(a.nbytes + 128, np.uint8)
+    start = (-buf.ctypes.data) % 64 + offset_bytes
+    out = buf[start : start + a.nbytes].view(a.dtype).reshape(a.shape)
+    out[...] = a
+    return out
+
+
+@pytest.mark.parametrize("in_place", [False, True])
+def test_hypot32_is_bit_identical_whatever_the_alignment_and_threads(in_place: bool) -> None:
+    # cv2.magnitude on these arrays differs in the last bit at a pixel when its inputs start
+    # 4, 12 or 32 bytes past a 64-byte boundary, or with one thread instead of several (its
+    # stripes' scalar tails): the same frames gave different track CSVs from run to run.
+    rng = np.random.default_rng(0)
+    gx = rng.normal(0, 10, (720, 1280)).astype(np.float32)
+    gy = rng.normal(0, 10, (720, 1280)).astype(np.float32)
+    ref = hypot32(_misaligned(gx, 0), _misaligned(gy, 0))
+    np.testing.assert_allclose(ref, np.hypot(gx, gy), rtol=2e-7)
+    threads = cv2.getNumThreads()
+    try:
+        for n in (1, threads):
+            cv2.setNumThreads(n)
+            for off in (0, 4, 8, 12, 16, 32, 36):
+                got = hypot32(_misaligned(gx, off), _misaligned(gy, off), in_place=in_place)
+                assert np.array_equal(got, ref)
+    finally:
+        cv2.setNumThreads(threads)
