@@ -161,6 +161,9 @@ def test_exact_round_trip_property(
     pitch: float, roll: float, yaw: float, dep: float, h: float, rel_bearing: float
 ) -> None:
     """Any attitude and place with the rim in view: the projected rim solves back exactly."""
+    # The camera looks at the mark: its tilt (dep + pitch) must be a valid one, <= 90 deg
+    # (a larger one is an InputError: tests/integration/test_mark_range_cli.py).
+    assume(dep + pitch <= 90.0)
     att = Attitude(pitch * DEG, roll * DEG, yaw * DEG, (dep + pitch) * DEG)
     scene = MarkScene(h / math.tan(dep * DEG), (yaw + rel_bearing) * DEG, h)
     try:
