@@ -10,8 +10,9 @@ scenario's truth.csv and camera.yaml), then encodes those same frames:
 - mp4v: OpenCV's VideoWriter, as `runway-tracker simulate` writes every scenario;
 - mjpeg: OpenCV's VideoWriter, MJPG in AVI (OpenCV's default JPEG quality);
 - h264-NM / h265-NM: the ffmpeg command-line tool with libx264 / libx265 at N Mbit/s
-  (constant bit rate, a 2 s GOP, as an IP camera streams); when ffmpeg or the encoder is
-  missing the row says so instead of a figure.
+  (constant bit rate, a 2 s GOP, as an IP camera streams; one encoder thread, since threaded
+  rate control made the files, and the figures, differ from run to run); when ffmpeg or the
+  encoder is missing the row says so instead of a figure.
 
 Each is tracked with `runway-tracker track` and scored with `runway-tracker evaluate`
 against the same truth. Prints, per encoding, the file's bit rate and, by band, the
@@ -102,10 +103,10 @@ def _ffmpeg_encode(png: Path, out: Path, encoder: str, mbps: float, fps: float) 
         exe, "-hide_banner", "-loglevel", "error", "-y", "-framerate", f"{fps:g}",
         "-i", str(png / "%05d.png"), "-c:v", encoder, "-preset", "veryfast",
         "-b:v", rate, "-maxrate", rate, "-bufsize", f"{2 * mbps:g}M",
-        "-g", str(round(2 * fps)), "-pix_fmt", "yuv420p", str(out),
+        "-g", str(round(2 * fps)), "-pix_fmt", "yuv420p", "-threads", "1", str(out),
     ]  # fmt: skip
     if encoder == "libx265":
-        cmd[-1:-1] = ["-x265-params", "log-level=error"]
+        cmd[-1:-1] = ["-x265-params", "log-level=error:pools=none:frame-threads=1"]
     res = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if res.returncode != 0:
         return f"ffmpeg {encoder} failed: {res.stderr.strip().splitlines()[-1:] or res.returncode}"
