@@ -33,6 +33,7 @@ import numpy.typing as npt
 from service.tracking.output import WingspanMeasurement
 from service.vision.background import F32Array
 from service.vision.sampling import sample_grid
+from service.vision.small_stats import line_fit, median_small
 from service.vision.target import Candidate
 
 FloatArray = npt.NDArray[np.float64]
@@ -150,7 +151,7 @@ def refine_tip(
         plat = (s < lo - 1e-9) & (s >= lo - PLATEAU_PX - 1e-9)
         if int(tail.sum()) < 2 or int(plat.sum()) < 3:
             break
-        p_new = float(np.median(profile[plat]))
+        p_new = median_small(profile[plat])
         if not p_new > 0:
             break
         first = float(s[tail][0])
@@ -199,7 +200,7 @@ def _taper_edge(
     if int(win.sum()) < 4:
         return flat_edge
     x = s[win] - start
-    b, p0 = (float(v) for v in np.polyfit(x, profile[win], 1))
+    b, p0 = line_fit(x, profile[win])
     if not (p0 > 0 and b < 0):
         return flat_edge
     b = max(b, -TAPER_MAX_FALL * p0 / TAPER_WINDOW_PX)
@@ -215,7 +216,7 @@ def _edge_from_area(ps: FloatArray, pv: FloatArray, s0: float, area: float) -> t
     the plateau samples ps, nearest the tip, where a tapering wing is thinnest).
     """
     outer = ps >= 0.5 * (float(ps.min()) + float(ps.max()))
-    plateau = float(np.median(pv[outer])) if np.any(outer) else float(np.median(pv))
+    plateau = median_small(pv[outer]) if np.any(outer) else median_small(pv)
     if plateau <= 0:
         return math.nan, plateau
     return s0 + area / plateau, plateau
@@ -340,7 +341,7 @@ def _trim_crude_tips(diff: F32Array, origin_xy: tuple[int, int], tips: FloatArra
         )  # (n_s, n_t, 2)
         prof = sample_grid(diff, origin_xy, grid).astype(np.float64).sum(axis=1)  # (n_s,)
         wing = (s >= TRIM_FROM_PLATEAU * half) & (s <= TRIM_FROM * half)
-        level = float(np.median(prof[wing]))
+        level = median_small(prof[wing])
         sign = 1.0 if level >= 0 else -1.0
         level, prof = abs(level), sign * prof
         if not level > 0:
