@@ -13,7 +13,9 @@ the edge, whatever the (normalised) point-spread function:
     s_tip = (s_a - 1/2) + sum_{s >= s_a} p(s) / P
 
 Noise in the difference integrates to zero mean, so the estimate is unbiased, and its
-variance follows from the number of summed pixels (sigma_s = sigma_n sqrt(N) / P).
+variance follows from the number of summed pixels (sigma_s = sigma_n sqrt(N) / P). A level
+offset in the difference does not integrate to zero: it is measured beside the wing and
+subtracted first (BASE_GAP_PX).
 
 The first estimate integrates the whole sampled tail; it is then re-taken (EDGE_PASSES times)
 over a short window around the current edge, [e - TAIL_INNER_PX, e + TAIL_OUTER_PX], with P
@@ -73,6 +75,15 @@ TRIM_FRACTION = 0.2
 # (pixels; 0 = flat plateau), and the largest fall it may show over that stretch (fraction).
 TAPER_WINDOW_PX = 6.0
 TAPER_MAX_FALL = 0.5
+# The difference's own level beside the wing: the median of the samples from BASE_GAP_PX to
+# BASE_GAP_PX + BASE_WIDTH_PX beyond the across-wing window on both sides, over the tip's
+# whole stretch, is subtracted before the profile is summed. The background model is off by a
+# fraction of a grey level where it lags drifting light or cloud (0.1-0.8 grey levels per
+# pixel, steady over seconds, measured against the render without the aircraft at 260-690 m
+# on the seed-1 approach); summed over a ~10 px window and integrated over the ~4.5 px area
+# window that moves the edge by 0.1-0.2 px per tip, always the same way while it lasts.
+BASE_GAP_PX = 1.0
+BASE_WIDTH_PX = 3.0
 # Sampling step along and across the wing, pixels.
 STEP_PX = 0.5
 # Floor on the span sigma: what the model cannot know (PSF asymmetry, compression).
@@ -113,13 +124,21 @@ def refine_tip(
     # Half-pixel steps: a unit-step sum of bilinear samples on a rotated grid is not the
     # integral of the image (errors of ~0.1 px at some bank angles); half steps cut that.
     s = np.arange(-inner_px, OUTER_SAMPLES + STEP_PX / 2, STEP_PX, dtype=np.float64)
-    t = np.arange(-half_width_px, half_width_px + STEP_PX / 2, STEP_PX, dtype=np.float64)
+    # The window reaches BASE_GAP_PX + BASE_WIDTH_PX beyond the wing on either side: those
+    # samples give the baseline (BASE_GAP_PX).
+    reach = half_width_px + BASE_GAP_PX + BASE_WIDTH_PX
+    t = np.arange(-reach, reach + STEP_PX / 2, STEP_PX, dtype=np.float64)
     grid = (
         crude_uv[None, None, :]
         + s[:, None, None] * outward[None, None, :]
         + t[None, :, None] * normal[None, None, :]
     )  # (n_s, n_t, 2)
     patch = sample_grid(diff, origin_xy, grid).astype(np.float64)  # (n_s, n_t)
+    side = np.abs(t) >= half_width_px + BASE_GAP_PX - 1e-9
+    inband = np.abs(t) <= half_width_px + 1e-9
+    baseline = median_small(patch[:, side].ravel())
+    patch = patch[:, inband] - baseline
+    t = t[inband]
     plateau_idx = s <= INNER_START - 1
     sign = 1.0 if patch[plateau_idx].sum() >= 0 else -1.0
     # Uniform weights across the window: the wing's cross-section changes towards the tip
