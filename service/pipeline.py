@@ -13,7 +13,8 @@ service/tracking/tracker.py).
 Speed: once tracking, only a gated window around the prediction is converted to grey and
 differenced, and the mask, its components and the background's edge map are taken only in
 the box the predicted aircraft can occupy (plus the reach of the filters); every
-confirmed_full_every-th frame searches the whole frame. The full-frame background is
+confirmed_full_every-th frame searches the whole frame. Without a track, only every
+search_every-th frame is searched (a few Hz: enough to acquire). The full-frame background is
 refreshed every `bg_update_every` frames (with the equivalent blending weight); its edge map
 is computed whole only when a whole-frame search needs it. So the per-frame cost while
 tracking hardly grows with the image size (bench/bench_core.py prints it).
@@ -111,7 +112,10 @@ class ChainConfig:
     keeps the old background, see service.vision.aircraft_region);
     tracker_gate_hits: fixes a track needs before the search is confined to its gate (until
     then every tentative_full_every-th frame searches the whole frame, and afterwards every
-    confirmed_full_every-th; 0 = never); consistency_fixes / consistency_window_s /
+    confirmed_full_every-th; 0 = never); search_every: without a track, only every
+    search_every-th frame (by frame count) is searched whole (1 = every frame; the others
+    only keep the background current: at 30 fps, 3 is a search at 10 Hz, and acquisition
+    waits at most search_every - 1 frames); consistency_fixes / consistency_window_s /
     max_range_scatter: a confirmed track is valid only while the robust scatter and median
     of the relative range residuals of its last consistency_fixes fixes, and of no fix older
     than consistency_window_s, stay below max_range_scatter (at least
@@ -171,6 +175,7 @@ class ChainConfig:
     reinit_after_s: float = 1.5
     init_objects: bool = True
     tracker_gate_hits: int = 5
+    search_every: int = 3
     tentative_full_every: int = 4
     confirmed_full_every: int = 15
     consistency_fixes: int = 15
@@ -584,11 +589,17 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
             # aircraft for long (every frame would cost a full search each time).
             prefer = eg[0]
 
+    # Without a track, a whole-frame search runs at a few Hz, not on every frame: it is the
+    # costliest step of the chain, and acquisition needs no more (bench/bench_track.py).
+    skip = track is None and cfg.search_every > 1 and state.frames % cfg.search_every != 0
     # A whole-frame search converts the whole frame to grey: the background refresh reuses it.
-    gray_full = to_gray(frame.image) if gate is None else None
-    if gate is None and cfg.shake_px > 0:
-        bg = with_edge(bg)  # kept in the state until the next refresh replaces the mean
-    target, meas, noise, yaw = _measure(state, bg, frame, gate, expect, prefer, gray_full)
+    gray_full = to_gray(frame.image) if gate is None and not skip else None
+    if skip:
+        target, meas, noise, yaw = None, None, bg.noise_sigma, None
+    else:
+        if gate is None and cfg.shake_px > 0:
+            bg = with_edge(bg)  # kept in the state until the next refresh replaces the mean
+        target, meas, noise, yaw = _measure(state, bg, frame, gate, expect, prefer, gray_full)
     fix: CameraFix | None = None
     if meas is not None:
         fix = fix_from_measurement(state.cam, meas, cfg.wingspan_m, t_s)
@@ -609,7 +620,7 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     if cfg.keep_fill == "aircraft" and keep is not None and new_track is not None:
         region = _track_region(state, new_track, keep, meas)
     bg = _maybe_update_background(
-        state, bg=bg, frame=frame, keep=keep, noise=noise, noise_is_fresh=gate is None,
+        state, bg=bg, frame=frame, keep=keep, noise=noise, noise_is_fresh=gray_full is not None,
         region=region, gray=gray_full,
     )  # fmt: skip
 
