@@ -65,10 +65,9 @@ from service.vision.sky_objects import init_background_objects
 from service.vision.target import (
     Candidate,
     Expectation,
-    find_candidates,
+    best_candidate,
     fuselage_peak,
     score_candidate,
-    select_target,
 )
 from service.vision.wingtips import measure_wingtips
 
@@ -175,7 +174,7 @@ class ChainConfig:
     reinit_after_s: float = 1.5
     init_objects: bool = True
     tracker_gate_hits: int = 5
-    search_every: int = 3
+    search_every: int = 1
     tentative_full_every: int = 4
     confirmed_full_every: int = 15
     consistency_fixes: int = 15
@@ -434,12 +433,11 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     fg = _foreground(bg, diff, (x0, y0, x1, y1), sigma, cfg, expect)
     high = max(cfg.k_sigma_high * sigma, cfg.min_threshold * cfg.k_sigma_high / cfg.k_sigma)
     bounds = _span_bounds(state, w)
-    # The shortest span select_target can accept (find_candidates skips shorter blobs).
+    # The shortest span select_target can accept (shorter blobs are not measured).
     min_span = bounds[0]
     if expect is not None:
         min_span = max(min_span, max(expect.span_px, 1.0) / expect.max_span_ratio)
-    cands = find_candidates(fg, cfg.min_pixels, high, cfg.link_px, min_span)
-    target = select_target(cands, bounds, expect, high, prefer)
+    target = best_candidate(fg, cfg.min_pixels, high, cfg.link_px, min_span, bounds, expect, prefer)
     if target is None:
         return None, None, noise, None
     meas = _measure_tips(diff, (x0, y0), target, sigma, cfg, expect)

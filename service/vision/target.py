@@ -28,6 +28,8 @@ SPECK_FILTER_MAX_PX = 3
 _BOX_3X3 = np.ones((3, 3), np.uint8)
 # find_candidates' span bound, relaxed for the rounding of the tips' means.
 SPAN_BOUND_SLACK = 1.0 - 1e-9
+# best_candidate's bound on a score, raised for rounding (scores are of order 1-30).
+SCORE_BOUND_MARGIN = 1e-9
 
 
 @dataclass(frozen=True, slots=True)
@@ -154,6 +156,59 @@ def find_candidates(
     component is the union of the link squares around its pixels, so its box is theirs
     grown by half the square, within the window).
     """
+    comps = _components(fg, min_pixels, high_threshold, link_px)
+    out: list[Candidate] = []
+    for comp in comps:
+        if comp.diagonal_px + 1.0 < min_span_px * SPAN_BOUND_SLACK:
+            continue
+        out.append(comp.candidate())
+        if len(out) >= MAX_COMPONENTS:
+            break
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class _Component:
+    """One component of the joined mask, before it is measured: its mask pixels (window
+    coordinates, raster order), their |diff|, their box (x0, y0, x1, y1 inclusive) and
+    what bounds its score cheaply."""
+
+    xs: npt.NDArray[np.int32]
+    ys: npt.NDArray[np.int32]
+    absd: npt.NDArray[np.float32]
+    origin_xy: tuple[int, int]
+    window_wh: tuple[int, int]
+    link_half_px: int
+    pix_box: tuple[int, int, int, int]
+    mass: float
+    peak: float
+
+    @property
+    def diagonal_px(self) -> float:
+        """The diagonal of the pixels' box (inclusive corners), pixels."""
+        a0, b0, a1, b1 = self.pix_box
+        return math.hypot(a1 - a0, b1 - b0)
+
+    def candidate(self) -> Candidate:
+        """The measured candidate (principal axis, crude tips, box)."""
+        ox, oy = self.origin_xy
+        ww, hh = self.window_wh
+        r = self.link_half_px
+        cx, cy = self.xs, self.ys
+        a0, b0, a1, b1 = self.pix_box
+        x0, y0 = max(0, a0 - r), max(0, b0 - r)
+        x1, y1 = min(ww, a1 + r + 1), min(hh, b1 + r + 1)
+        pix = np.column_stack([cx + ox, cy + oy]).astype(np.float64)
+        tips, span, thick = _principal_extremes(pix)
+        box = (x0 + ox, y0 + oy, x1 + ox, y1 + oy)
+        return Candidate(box, tips, span, thick, self.mass, self.peak, pix)
+
+
+def _components(
+    fg: ForegroundMask, min_pixels: int, high_threshold: float, link_px: int
+) -> list[_Component]:
+    """The joined mask's components holding a pixel above high_threshold and at least
+    min_pixels mask pixels, strongest peak first (at most MAX_COMPONENTS examined)."""
     clean = _drop_specks(fg.mask, min_pixels)
     k = max(1, link_px) | 1
     linked = cv2.dilate(clean, np.ones((k, k), np.uint8)) if k > 1 else clean
@@ -173,36 +228,21 @@ def find_candidates(
     np.maximum.at(peaks, lab[strong].astype(np.intp), absd[strong])
     peaks[0] = 0.0
     order = [int(i) for i in np.argsort(-peaks)[:MAX_COMPONENTS] if peaks[i] > 0]
-    ox, oy = fg.origin_xy
     hh, ww = fg.mask.shape
-    r = k // 2
-    out: list[Candidate] = []
+    out: list[_Component] = []
     for i in order:
         sel = lab == i
         cx, cy = xs[sel], ys[sel]
         if len(cx) < min_pixels:
             continue
-        a0, b0, a1, b1 = int(cx.min()), int(cy.min()), int(cx.max()), int(cy.max())
-        if math.hypot(a1 - a0, b1 - b0) + 1.0 < min_span_px * SPAN_BOUND_SLACK:
-            continue
         vals = absd[sel]
-        x0, y0 = max(0, a0 - r), max(0, b0 - r)
-        x1, y1 = min(ww, a1 + r + 1), min(hh, b1 + r + 1)
-        pix = np.column_stack([cx + ox, cy + oy]).astype(np.float64)
-        tips, span, thick = _principal_extremes(pix)
+        pix_box = (int(cx.min()), int(cy.min()), int(cx.max()), int(cy.max()))
         out.append(
-            Candidate(
-                (x0 + ox, y0 + oy, x1 + ox, y1 + oy),
-                tips,
-                span,
-                thick,
-                float(vals.sum()),
-                float(vals.max()),
-                pix,
+            _Component(
+                cx, cy, vals, fg.origin_xy, (ww, hh), k // 2, pix_box,
+                float(vals.sum()), float(vals.max()),
             )
-        )
-        if len(out) >= MAX_COMPONENTS:
-            break
+        )  # fmt: skip
     return out
 
 
@@ -256,6 +296,61 @@ def select_target(
         if s is not None and s > best_score:
             best, best_score = c, s
     return best
+
+
+def best_candidate(  # noqa: PLR0917 - find_candidates' and select_target's inputs
+    fg: ForegroundMask,
+    min_pixels: int,
+    high_threshold: float,
+    link_px: int,
+    min_span_px: float,
+    span_range_px: tuple[float, float],
+    expect: Expectation | None,
+    prefer: Expectation | None = None,
+) -> Candidate | None:
+    """select_target(find_candidates(fg, ...), ...), measuring only what can still win.
+
+    A component's score is bounded by what needs no principal axis (its mass and peak, the
+    largest shape term, PREFER_BONUS with a prefer): components are measured in the order
+    of that bound until the bound falls below the best score found. The same candidate as
+    select_target's (ties to the earlier one in find_candidates' order): a whole-frame
+    search holds a dozen cloud and noise blobs, each as costly to measure as the aircraft.
+    """
+    comps = [
+        (j, c)
+        for j, c in enumerate(_components(fg, min_pixels, high_threshold, link_px))
+        if not c.diagonal_px + 1.0 < min_span_px * SPAN_BOUND_SLACK
+    ][:MAX_COMPONENTS]
+    bonus = PREFER_BONUS if prefer is not None else 0.0
+    bounds = [(_score_bound(c, high_threshold) + bonus, j, c) for j, c in comps]
+    bounds.sort(key=lambda b: (-b[0], b[1]))
+    best: Candidate | None = None
+    best_score, best_j = -math.inf, -1
+    for bound, j, comp in bounds:
+        if bound < best_score:
+            break
+        cand = comp.candidate()
+        s = score_candidate(cand, span_range_px, expect, high_threshold)
+        if s is None:
+            continue
+        agrees = prefer is not None and (
+            score_candidate(cand, span_range_px, prefer, high_threshold) is not None
+        )
+        if agrees:
+            s += PREFER_BONUS
+        if s > best_score or (s == best_score and j < best_j):
+            best, best_score, best_j = cand, s, j
+    return best
+
+
+def _score_bound(c: _Component, high_threshold: float) -> float:
+    """score_candidate's largest possible value for c (before a prefer bonus): its terms in
+    the same order, the shape term at its maximum, plus a margin for the rounding."""
+    return (
+        0.5 * math.log(max(c.mass, 1.0))
+        + 3.0 * math.log(max(c.peak, 1e-3) / max(high_threshold, 1e-3))
+        + 2.0
+    ) + SCORE_BOUND_MARGIN
 
 
 # Fuselage test: across-integrated contrast near the tips' midpoint vs along the wing.
