@@ -615,7 +615,8 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
 
     keep = _track_box(state, new_track, size_wh)
     region = None
-    if cfg.keep_fill == "aircraft" and keep is not None and new_track is not None:
+    refresh = bg.frames_since_update + 1 >= cfg.bg_update_every  # the region is read only then
+    if refresh and cfg.keep_fill == "aircraft" and keep is not None and new_track is not None:
         region = _track_region(state, new_track, keep, meas)
     bg = _maybe_update_background(
         state, bg=bg, frame=frame, keep=keep, noise=noise, noise_is_fresh=gray_full is not None,

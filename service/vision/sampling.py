@@ -11,13 +11,27 @@ from service.vision.background import F32Array
 
 FloatArray = npt.NDArray[np.float64]
 
+# A (h, w, 2) grid is one two-channel map for cv2.remap (one conversion instead of two).
+_GRID_NDIM = 3
+
 
 def sample_grid(
     diff: F32Array, origin_xy: tuple[int, int], grid_uv: FloatArray
 ) -> npt.NDArray[np.float32]:
     """Bilinear samples of diff (a window whose top-left pixel is origin_xy in the frame) at
-    (..., 2) frame pixel positions; positions outside the window read 0."""
+    (..., 2) frame pixel positions; positions outside the window read 0.
+
+    A (h, w, 2) grid (every caller's) goes to cv2.remap as one (h, w) two-channel map, the
+    same float32 positions as two one-channel maps (the same samples, bit for bit), in
+    fewer passes: the tip refinement samples a dozen small grids per frame.
+    """
     ox, oy = origin_xy
+    if grid_uv.ndim == _GRID_NDIM and grid_uv.shape[0] > 0 and grid_uv.shape[1] > 0:
+        # float64 positions minus the integer origin, then float32: as the two maps below.
+        m = np.subtract(grid_uv, np.array([ox, oy], np.float64)).astype(np.float32)
+        out = cv2.remap(diff, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=0.0)  # fmt: skip
+        return np.asarray(out, dtype=np.float32)
     mx = (grid_uv[..., 0] - ox).astype(np.float32)
     my = (grid_uv[..., 1] - oy).astype(np.float32)
     out = cv2.remap(diff, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)

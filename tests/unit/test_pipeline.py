@@ -184,3 +184,45 @@ def test_image_sigma_ignores_the_range_variance_along_the_line_of_sight() -> Non
     # Off axis, the range error moves the point along the image ray by x/z per metre.
     off = np.array([100.0, 0.0, 1000.0])
     assert _image_sigma_px(CAM, off, along) == pytest.approx(CAM.fx * 100.0 * 100.0 / 1000.0**2)
+
+
+def _slow(t_s: float) -> np.ndarray:
+    return np.array([5.0 + 0.5 * t_s, -8.0, 320.0 - 12.0 * t_s])
+
+
+def test_decimated_search_acquires_and_reacquires_after_a_loss() -> None:
+    # search_every=3: without a track only every third frame is searched whole; the
+    # aircraft is still acquired (within two frames), tracked, lost, dropped and found again.
+    cfg = ChainConfig(wingspan_m=B, search_every=3)
+    rng = np.random.default_rng(21)
+    first = [0.033 * i for i in range(30)]
+    gap = [first[-1] + 0.45 * k for k in range(1, 13)]  # 5.4 s without the aircraft
+    back = [gap[-1] + 0.033 * k for k in range(1, 41)]
+    times = first + gap + back
+    present = [i >= 2 for i in range(30)] + [False] * len(gap) + [True] * len(back)
+    state = initial_state(CAM, cfg)
+    outs: list[TrackOutput] = []
+    searched: list[bool] = []
+    for i, (t, p) in enumerate(zip(times, present, strict=True)):
+        img = sky_with_aircraft(CAM, _slow(t) if p else None, B, rng=rng, noise_sigma=1.0)
+        no_track = state.track is None
+        n = state.frames
+        state, out = step(state, Frame(img, t, i))
+        outs.append(out)
+        searched.append(not no_track or n % cfg.search_every == 0)
+        if no_track and n % cfg.search_every != 0:
+            # a frame that is not searched measures nothing and starts no track
+            assert out.measurement is None and out.fix is None and state.track is None
+    # acquired at the first searched frame with the aircraft in view (frame 3)
+    first_fix = next(i for i, o in enumerate(outs) if o.fix is not None)
+    assert first_fix == 3
+    assert any(o.valid for o in outs[:30])
+    assert not any(o.valid for o in outs[30 : 30 + len(gap)])
+    assert outs[30 + len(gap) - 1].status == TrackStatus.SEARCHING  # the track was dropped
+    again = [o for o in outs[30 + len(gap) :] if o.fix is not None]
+    assert again, "re-acquired"
+    assert next(i for i, o in enumerate(outs) if i >= 30 + len(gap) and o.fix is not None) <= (
+        30 + len(gap) + cfg.search_every
+    )
+    assert sum(o.valid for o in outs[30 + len(gap) :]) >= 10
+    assert not all(searched)  # the search was decimated

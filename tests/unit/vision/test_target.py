@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from service.vision.foreground import ForegroundMask
-from service.vision.target import _drop_specks, find_candidates
+from service.vision.target import (
+    Expectation,
+    _drop_specks,
+    best_candidate,
+    find_candidates,
+    select_target,
+)
 
 
 def _by_labelling(mask: np.ndarray, min_pixels: int) -> np.ndarray:
@@ -122,3 +128,44 @@ def test_blobs_shorter_than_the_shortest_acceptable_span_are_not_measured() -> N
     # the bound is the blob's extent: a 20-px blob is still measured at exactly 20
     assert len(find_candidates(fg, 3, 9.0, 1, min_span_px=20.0)) == 1
     assert find_candidates(fg, 3, 9.0, 1, min_span_px=20.5) == []
+
+
+def _random_scene(rng: np.random.Generator) -> ForegroundMask:
+    """A window with random line segments and blobs of random contrast, plus noise pixels."""
+    h, w = 90, 140
+    m = ((rng.random((h, w)) < 0.02) * 255).astype(np.uint8)
+    diff = rng.normal(0.0, 3.0, (h, w)).astype(np.float32)
+    for _ in range(int(rng.integers(2, 12))):
+        x0, y0 = int(rng.integers(0, w - 30)), int(rng.integers(0, h - 8))
+        length, thick = int(rng.integers(3, 30)), int(rng.integers(1, 6))
+        m[y0 : y0 + thick, x0 : x0 + length] = 255
+        diff[y0 : y0 + thick, x0 : x0 + length] = float(rng.choice([-1, 1]) * rng.uniform(5, 60))
+    return ForegroundMask(diff, m, 4.0, (int(rng.integers(0, 500)), int(rng.integers(0, 300))))
+
+
+@pytest.mark.parametrize("gating", ["none", "expect", "prefer", "both"])
+def test_best_candidate_is_select_targets_choice(gating: str) -> None:
+    # The lazy search (only components whose score bound can still win are measured) picks
+    # exactly the candidate of the eager one, gated or not, over many random scenes.
+    rng = np.random.default_rng(["none", "expect", "prefer", "both"].index(gating))
+    chosen = 0
+    for _ in range(60):
+        fg = _random_scene(rng)
+        ox, oy = fg.origin_xy
+        centre = np.array([ox + rng.uniform(0, 140), oy + rng.uniform(0, 90)])
+        gate = Expectation(centre, float(rng.uniform(4, 30)), float(rng.uniform(10, 80)))
+        expect = gate if gating in ("expect", "both") else None
+        prefer = gate if gating in ("prefer", "both") else None
+        min_span = float(rng.uniform(0, 8))
+        bounds = (min_span, 120.0)
+        eager = select_target(
+            find_candidates(fg, 3, 12.0, 5, min_span), bounds, expect, 12.0, prefer
+        )
+        lazy = best_candidate(fg, 3, 12.0, 5, min_span, bounds, expect, prefer)
+        assert (lazy is None) == (eager is None)
+        if lazy is not None and eager is not None:
+            chosen += 1
+            assert lazy.bbox_xyxy == eager.bbox_xyxy
+            assert np.array_equal(lazy.pixels_uv, eager.pixels_uv)
+            assert np.array_equal(lazy.crude_tips_uv, eager.crude_tips_uv)
+    assert chosen >= 20  # the comparison is not vacuous
