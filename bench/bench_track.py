@@ -1,7 +1,7 @@
 """`track` time vs pure decode time on a 720p mp4v video (issue 2: ratio <= 1.5).
 
     .venv/bin/python bench/bench_track.py [--video FILE --camera FILE] [--frames N] [--repeat K]
-                                          [--start-range-m M]
+                                          [--start-range-m M] [--search-every N]
 
 Without --video, renders the simulator's approach (`runway-tracker simulate approach
 --frames N`, 1280x720 mp4v; --start-range-m starts it nearer: the default 3 km is all
@@ -12,7 +12,9 @@ same decode + the core chain + the CSV, as the CLI runs it) and their ratio, in 
 and in CPU time (all threads; less sensitive to other jobs on a shared machine). With
 --repeat K, both are run K times in turn and the fastest of each is printed (other jobs on a
 shared machine only ever add time). The 1-minute load average is printed before and after
-(other jobs on a shared machine). Figures only.
+(other jobs on a shared machine). --search-every N runs `track --search-every N` (the
+whole-frame search only every N-th frame while there is no track; a behaviour change, off
+by default). Figures only.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ def _children_cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def track(video: Path, camera: Path, out: Path) -> tuple[float, float]:
+def track(video: Path, camera: Path, out: Path, search_every: int = 1) -> tuple[float, float]:
     """(wall s, CPU s) of one `track` run in a child process."""
     t0, c0 = time.perf_counter(), _children_cpu_s()
     subprocess.run(
@@ -61,6 +63,8 @@ def track(video: Path, camera: Path, out: Path) -> tuple[float, float]:
             "--out",
             str(out),
             "--no-progress",
+            "--search-every",
+            str(search_every),
         ],
         check=True,
         capture_output=True,
@@ -75,6 +79,12 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--repeat", type=int, default=1, help="runs of each; the fastest is shown")
     ap.add_argument("--start-range-m", type=float, help="range at the start of the rendered clip")
+    ap.add_argument(
+        "--search-every",
+        type=int,
+        default=1,
+        help="track --search-every N (1: the default)",
+    )
     args = ap.parse_args()
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
@@ -115,11 +125,12 @@ def main() -> int:
             t0 = time.perf_counter()
             subprocess.run([sys.executable, "-c", "import service.commands.track"], check=True)
             t_import = min(t_import, time.perf_counter() - t0)
-            wall, cpu = track(video, camera, Path(tmp) / "track.csv")
+            wall, cpu = track(video, camera, Path(tmp) / "track.csv", args.search_every)
             t_trk, c_trk = min(t_trk, wall), min(c_trk, cpu)
     print(f"video            {video.name}: {n} frames")
     print(f"decode only      {t_dec:7.2f} s  ({1e3 * t_dec / n:6.2f} ms/frame)")
-    print(f"track (CLI)      {t_trk:7.2f} s  ({1e3 * t_trk / n:6.2f} ms/frame)")
+    label = "track (CLI)" if args.search_every == 1 else f"track -s {args.search_every}"
+    print(f"{label:16} {t_trk:7.2f} s  ({1e3 * t_trk / n:6.2f} ms/frame)")
     print(f"  of which start-up (python + imports) {t_import:.2f} s")
     print(f"ratio track / decode            {t_trk / t_dec:5.2f}")
     print(f"ratio without start-up          {(t_trk - t_import) / t_dec:5.2f}")

@@ -1,4 +1,5 @@
-"""`runway-tracker track VIDEO --camera CAMERA_FILE --wingspan METRES --out TRACK.csv [--smooth]`.
+"""`runway-tracker track VIDEO --camera CAMERA_FILE --wingspan METRES --out TRACK.csv [--smooth]`
+`[--search-every N]`.
 
 Runs the core chain (service.pipeline) over a video file (or an image folder) and writes one
 CSV row per decoded frame. Columns:
@@ -7,6 +8,9 @@ CSV row per decoded frame. Columns:
     vx_mps, vy_mps, vz_mps, sigma_x_m, sigma_y_m, sigma_z_m, protection_level_m   the track
     status, span_px, sigma_span_px, quality, meas_range_m, sigma_range_m,   this frame's
     meas_x_m, meas_y_m, meas_z_m, tip_l_u, tip_l_v, tip_r_u, tip_r_v        raw measurement
+
+--search-every N searches the whole frame only every N-th frame while there is no track
+(service.pipeline.ChainConfig.search_every; default 1, every frame).
 
 --smooth (offline only) writes each track's RTS-smoothed positions instead of the causal
 filter's; the valid column stays the causal integrity monitor's decision.
@@ -104,6 +108,14 @@ def register(subparsers: Any) -> None:
         help="offline only: replace each track's positions by a fixed-interval (RTS) smoother "
         "over the whole run (validity stays the causal monitor's)",
     )
+    p.add_argument(
+        "--search-every",
+        type=int,
+        default=1,
+        metavar="N",
+        help="without a track, search the whole frame only every N-th frame (default 1: every "
+        "frame; 3 is ~2x faster on a far approach, but changes when a track starts)",
+    )
     p.add_argument("--no-progress", action="store_true", help="never show the progress bar")
     p.set_defaults(func=run)
 
@@ -165,6 +177,9 @@ def _open_video(spec: str, fps: float | None) -> VideoFileSource | ImageFolderSo
 
 def run(args: argparse.Namespace) -> int:
     wingspan_m = parse_wingspan(str(args.wingspan))
+    search_every = int(args.search_every)
+    if search_every < 1:
+        raise InputError(f"--search-every must be a whole number >= 1, got {search_every}")
     cam = load_camera(args.camera)
     out_path = Path(args.out)
     with _open_video(str(args.video), args.fps) as src:
@@ -177,8 +192,9 @@ def run(args: argparse.Namespace) -> int:
         # Decode the next frames while the chain works on this one (two cores).
         with _open_out(out_path) as fh, ReadAheadSource(src) as ahead:
             stats = _track(
-                ahead, cam, wingspan_m, fh, show=not args.no_progress, smooth=args.smooth
-            )
+                ahead, cam, ChainConfig(wingspan_m=wingspan_m, search_every=search_every), fh,
+                show=not args.no_progress, smooth=args.smooth,
+            )  # fmt: skip
     _summary(stats, src, out_path)
     return 0
 
@@ -186,7 +202,7 @@ def run(args: argparse.Namespace) -> int:
 def _track(
     src: ReadAheadSource,
     cam: CameraIntrinsics,
-    wingspan_m: float,
+    cfg: ChainConfig,
     fh: TextIO,
     *,
     show: bool,
@@ -194,7 +210,6 @@ def _track(
 ) -> dict[str, float]:
     writer = csv.writer(fh)
     writer.writerow(COLUMNS)
-    cfg = ChainConfig(wingspan_m=wingspan_m)
     state = initial_state(cam, cfg)
     held: list[tuple[TrackOutput, TrackState | None]] = []
     total = src.expected_frames or None

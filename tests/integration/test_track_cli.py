@@ -162,3 +162,19 @@ def test_bad_input_exits_2_with_one_line(
     lines = [ln for ln in res.stderr.strip().splitlines() if ln.startswith("runway-tracker")]
     assert len(lines) == 1
     assert match in lines[0]
+
+
+def test_decimated_search_still_tracks(clip: tuple[Path, Path], tmp_path: Path) -> None:
+    # --search-every 3: without a track only every third frame is searched; the approach
+    # is still acquired at once and tracked (the rows are the same contract).
+    video, cam = clip
+    out = tmp_path / "track.csv"
+    args = (str(video), "--camera", str(cam), "--wingspan", "8.5", "--out", str(out))
+    res = _run(*args, "--search-every", "3")
+    assert res.returncode == 0, res.stderr
+    rows = _rows(out)
+    assert len(rows) == N
+    assert rows[0]["span_px"] != ""  # frame 0 is searched
+    assert sum(r["valid"] == "1" for r in rows) >= N // 2
+    bad = _run(*args, "--search-every", "0")
+    assert bad.returncode == 2 and "--search-every" in bad.stderr
