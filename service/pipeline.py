@@ -13,8 +13,8 @@ service/tracking/tracker.py).
 Speed: once tracking, only a gated window around the prediction is converted to grey and
 differenced, and the mask, its components and the background's edge map are taken only in
 the box the predicted aircraft can occupy (plus the reach of the filters); every
-confirmed_full_every-th frame searches the whole frame. Without a track, only every
-search_every-th frame is searched (a few Hz: enough to acquire). The full-frame background is
+confirmed_full_every-th frame searches the whole frame. Without a track, search_every > 1
+(off by default) searches only every search_every-th frame. The full-frame background is
 refreshed every `bg_update_every` frames (with the equivalent blending weight); its edge map
 is computed whole only when a whole-frame search needs it. So the per-frame cost while
 tracking hardly grows with the image size (bench/bench_core.py prints it).
@@ -114,10 +114,10 @@ class ChainConfig:
     confirmed_full_every-th; 0 = never); search_every: without a track, only every
     search_every-th frame (by frame count) is searched whole (1 = every frame; the others
     only keep the background current: at 30 fps, 3 is a search at 10 Hz, and acquisition
-    waits at most search_every - 1 frames); consistency_fixes / consistency_window_s /
-    max_range_scatter: a confirmed track is valid only while the robust scatter and median
-    of the relative range residuals of its last consistency_fixes fixes, and of no fix older
-    than consistency_window_s, stay below max_range_scatter (at least
+    waits at most search_every - 1 frames; off by default, see step); consistency_fixes /
+    consistency_window_s / max_range_scatter: a confirmed track is valid only while the
+    robust scatter and median of the relative range residuals of its last consistency_fixes
+    fixes, and of no fix older than consistency_window_s, stay below max_range_scatter (at least
     min(consistency_fixes // 2, consistency_min_fixes) of them, so a slow frame rate does
     not make the test unreachable);
     tracker: the track stage (ApproachFilter: EKF, heading compensation, track management);
@@ -587,8 +587,10 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
             # aircraft for long (every frame would cost a full search each time).
             prefer = eg[0]
 
-    # Without a track, a whole-frame search runs at a few Hz, not on every frame: it is the
-    # costliest step of the chain, and acquisition needs no more (bench/bench_track.py).
+    # search_every > 1: without a track, the whole-frame search (the costliest step of the
+    # chain) runs only on every search_every-th frame. Off by default: on the seed-1 renders
+    # it changed which tracks start and the figures with them (3: approach 2-sigma range
+    # coverage 0.95 -> 0.87; 2: 8 wild valid rows on the departure).
     skip = track is None and cfg.search_every > 1 and state.frames % cfg.search_every != 0
     # A whole-frame search converts the whole frame to grey: the background refresh reuses it.
     gray_full = to_gray(frame.image) if gate is None and not skip else None
