@@ -13,7 +13,8 @@ service/tracking/tracker.py).
 Speed: once tracking, only a gated window around the prediction is converted to grey and
 differenced, and the mask, its components and the background's edge map are taken only in
 the box the predicted aircraft can occupy (plus the reach of the filters); every
-confirmed_full_every-th frame searches the whole frame. The full-frame background is
+confirmed_full_every-th frame searches the whole frame. Without a track, search_every > 1
+(off by default) searches only every search_every-th frame. The full-frame background is
 refreshed every `bg_update_every` frames (with the equivalent blending weight); its edge map
 is computed whole only when a whole-frame search needs it. So the per-frame cost while
 tracking hardly grows with the image size (bench/bench_core.py prints it).
@@ -64,10 +65,9 @@ from service.vision.sky_objects import init_background_objects
 from service.vision.target import (
     Candidate,
     Expectation,
-    find_candidates,
+    best_candidate,
     fuselage_peak,
     score_candidate,
-    select_target,
 )
 from service.vision.wingtips import measure_wingtips
 
@@ -111,10 +111,13 @@ class ChainConfig:
     keeps the old background, see service.vision.aircraft_region);
     tracker_gate_hits: fixes a track needs before the search is confined to its gate (until
     then every tentative_full_every-th frame searches the whole frame, and afterwards every
-    confirmed_full_every-th; 0 = never); consistency_fixes / consistency_window_s /
-    max_range_scatter: a confirmed track is valid only while the robust scatter and median
-    of the relative range residuals of its last consistency_fixes fixes, and of no fix older
-    than consistency_window_s, stay below max_range_scatter (at least
+    confirmed_full_every-th; 0 = never); search_every: without a track, only every
+    search_every-th frame (by frame count) is searched whole (1 = every frame; the others
+    only keep the background current: at 30 fps, 3 is a search at 10 Hz, and acquisition
+    waits at most search_every - 1 frames; off by default, see step); consistency_fixes /
+    consistency_window_s / max_range_scatter: a confirmed track is valid only while the
+    robust scatter and median of the relative range residuals of its last consistency_fixes
+    fixes, and of no fix older than consistency_window_s, stay below max_range_scatter (at least
     min(consistency_fixes // 2, consistency_min_fixes) of them, so a slow frame rate does
     not make the test unreachable);
     tracker: the track stage (ApproachFilter: EKF, heading compensation, track management);
@@ -171,6 +174,7 @@ class ChainConfig:
     reinit_after_s: float = 1.5
     init_objects: bool = True
     tracker_gate_hits: int = 5
+    search_every: int = 1
     tentative_full_every: int = 4
     confirmed_full_every: int = 15
     consistency_fixes: int = 15
@@ -429,12 +433,11 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     fg = _foreground(bg, diff, (x0, y0, x1, y1), sigma, cfg, expect)
     high = max(cfg.k_sigma_high * sigma, cfg.min_threshold * cfg.k_sigma_high / cfg.k_sigma)
     bounds = _span_bounds(state, w)
-    # The shortest span select_target can accept (find_candidates skips shorter blobs).
+    # The shortest span select_target can accept (shorter blobs are not measured).
     min_span = bounds[0]
     if expect is not None:
         min_span = max(min_span, max(expect.span_px, 1.0) / expect.max_span_ratio)
-    cands = find_candidates(fg, cfg.min_pixels, high, cfg.link_px, min_span)
-    target = select_target(cands, bounds, expect, high, prefer)
+    target = best_candidate(fg, cfg.min_pixels, high, cfg.link_px, min_span, bounds, expect, prefer)
     if target is None:
         return None, None, noise, None
     meas = _measure_tips(diff, (x0, y0), target, sigma, cfg, expect)
@@ -584,11 +587,19 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
             # aircraft for long (every frame would cost a full search each time).
             prefer = eg[0]
 
+    # search_every > 1: without a track, the whole-frame search (the costliest step of the
+    # chain) runs only on every search_every-th frame. Off by default: on the seed-1 renders
+    # it changed which tracks start and the figures with them (3: approach 2-sigma range
+    # coverage 0.95 -> 0.87; 2: 8 wild valid rows on the departure).
+    skip = track is None and cfg.search_every > 1 and state.frames % cfg.search_every != 0
     # A whole-frame search converts the whole frame to grey: the background refresh reuses it.
-    gray_full = to_gray(frame.image) if gate is None else None
-    if gate is None and cfg.shake_px > 0:
-        bg = with_edge(bg)  # kept in the state until the next refresh replaces the mean
-    target, meas, noise, yaw = _measure(state, bg, frame, gate, expect, prefer, gray_full)
+    gray_full = to_gray(frame.image) if gate is None and not skip else None
+    if skip:
+        target, meas, noise, yaw = None, None, bg.noise_sigma, None
+    else:
+        if gate is None and cfg.shake_px > 0:
+            bg = with_edge(bg)  # kept in the state until the next refresh replaces the mean
+        target, meas, noise, yaw = _measure(state, bg, frame, gate, expect, prefer, gray_full)
     fix: CameraFix | None = None
     if meas is not None:
         fix = fix_from_measurement(state.cam, meas, cfg.wingspan_m, t_s)
@@ -606,10 +617,11 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
 
     keep = _track_box(state, new_track, size_wh)
     region = None
-    if cfg.keep_fill == "aircraft" and keep is not None and new_track is not None:
+    refresh = bg.frames_since_update + 1 >= cfg.bg_update_every  # the region is read only then
+    if refresh and cfg.keep_fill == "aircraft" and keep is not None and new_track is not None:
         region = _track_region(state, new_track, keep, meas)
     bg = _maybe_update_background(
-        state, bg=bg, frame=frame, keep=keep, noise=noise, noise_is_fresh=gate is None,
+        state, bg=bg, frame=frame, keep=keep, noise=noise, noise_is_fresh=gray_full is not None,
         region=region, gray=gray_full,
     )  # fmt: skip
 
