@@ -54,8 +54,10 @@ from service.tracking.output import (  # noqa: E402
 )
 from service.tracking.tracker import CvTracker, TrackStage, TrackState  # noqa: E402
 
-# The simulator's light-sport aircraft: fin top 3.83 m behind the wing tips (8.5 m span).
+# The simulator's light-sport aircraft (service/sim/aircraft.py, 8.5 m span): fin top 3.83 m
+# behind the wing tips, wing chord 0.9 m at the tips (both scale with the span).
 FIN_ARM_M = 3.83
+TIP_CHORD_M = 0.9
 # Direction error that does not average out (mast shake ~0.12 px in the simulator), pixels.
 BEARING_FLOOR_PX = 0.15
 # name -> (simulator scenario, seed, overrides)
@@ -115,8 +117,10 @@ def _chain(run: Path, filt: TrackStage, icfg: integrity.IntegrityConfig) -> list
     wingspan = json.loads((run / "scenario.json").read_text(encoding="utf-8"))["scenario"][
         "wingspan_m"
     ]
+    scale = float(wingspan) / 8.5
     cfg = ChainConfig(wingspan_m=float(wingspan), tracker=filt, integrity=icfg,
-                      bearing_floor_px=icfg.bearing_floor_rad * cam.fx)  # fmt: skip
+                      bearing_floor_px=icfg.bearing_floor_rad * cam.fx,
+                      fin_arm_m=FIN_ARM_M * scale, tip_chord_m=TIP_CHORD_M * scale)  # fmt: skip
     state = initial_state(cam, cfg)
     outs: list[tuple[TrackOutput, TrackState | None]] = []
     fixes: list[CameraFix | None] = []

@@ -118,7 +118,13 @@ class ChainConfig:
     the line of sight to the reported covariance; edge_margin_px: a tip this close to the
     image border is no wingspan measurement (the wing may continue outside); fin_arm_m:
     distance from the wing tips back to the top of the fin, which enables the image yaw
-    (crab) measurement (None = off); line_span_px: below this span (predicted, or the mask's
+    (crab) measurement (None = off); tip_chord_m: the aircraft's wing chord at the tips (0 =
+    not modelled: paper B's cos psi), tip_chord_seen / tip_chord_seen_sigma: the fraction of
+    it that the measured span holds beyond the mid-chord tips when the aircraft is yawed, and
+    its 1-sigma (the span model of service.tracking.heading: the leading-edge corner of one
+    tip shows 0.5-0.75 of its half chord, the trailing-edge corner of the other between
+    nothing and 0.9, with the lighting; measured on the simulator's aircraft, see
+    docs/core.md); line_span_px: below this span (predicted, or the mask's
     while searching) the wing is measured as a thin line through the fuselage
     (service.vision.line_tips) instead of from the mask's end points; span_floor_px /
     line_span_floor_px: 1-sigma span error that does not average out over frames, of the mask
@@ -180,6 +186,9 @@ class ChainConfig:
     bearing_floor_px: float = 0.15
     edge_margin_px: float = 3.0
     fin_arm_m: float | None = None
+    tip_chord_m: float = 0.0
+    tip_chord_seen: float = 0.5
+    tip_chord_seen_sigma: float = 0.2
     line_span_px: float = 28.0
     span_floor_px: float = 0.7
     line_span_floor_px: float = 1.2
@@ -193,6 +202,17 @@ class ChainConfig:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.wingspan_m) and self.wingspan_m > 0):
             raise ValueError(f"wingspan_m must be a positive number, got {self.wingspan_m}")
+        if not (math.isfinite(self.tip_chord_m) and 0.0 <= self.tip_chord_m < self.wingspan_m):
+            raise ValueError(f"tip_chord_m must be in [0, wingspan_m), got {self.tip_chord_m}")
+        for name in ("tip_chord_seen", "tip_chord_seen_sigma"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+                raise ValueError(f"{name} must be in [0, 1], got {v}")
+
+    @property
+    def tip_chord_seen_m(self) -> float:
+        """c_seen of the span model: the part of the tip chord the measured span holds."""
+        return self.tip_chord_seen * self.tip_chord_m
 
 
 @dataclass(frozen=True, slots=True)
@@ -393,7 +413,10 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     sigma_span = math.hypot(meas.sigma_span_px, cfg.span_noise_floor_px)
     yaw = None
     if cfg.fin_arm_m is not None:
-        yaw = yaw_from_fin(diff, (x0, y0), meas.tips_uv, sigma, cfg.wingspan_m, cfg.fin_arm_m)
+        yaw = yaw_from_fin(
+            diff, (x0, y0), meas.tips_uv, sigma, cfg.wingspan_m, cfg.fin_arm_m,
+            tip_chord_seen_m=cfg.tip_chord_seen_m,
+        )  # fmt: skip
     return target, replace(meas, sigma_span_px=sigma_span), noise, yaw
 
 
@@ -521,6 +544,12 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     fix: CameraFix | None = None
     if meas is not None:
         fix = fix_from_measurement(state.cam, meas, cfg.wingspan_m, t_s)
+    if fix is not None and cfg.tip_chord_m > 0.0:
+        fix = replace(
+            fix,
+            chord_ratio=cfg.tip_chord_seen_m / cfg.wingspan_m,
+            sigma_chord_ratio=cfg.tip_chord_seen_sigma * cfg.tip_chord_m / cfg.wingspan_m,
+        )
     if fix is not None and yaw is not None:
         fix = replace(fix, yaw_img_rad=yaw.yaw_rel_los_rad, sigma_yaw_img_rad=yaw.sigma_rad)
     switch = (
@@ -636,7 +665,8 @@ def _keep_old_inside(
 
 def _range_floor_frac(state: ChainState, track: TrackState | None) -> float:
     """Relative range error that filtering cannot remove: the systematic span error of the
-    method that measures at the track's span (line or mask) over that span."""
+    method that measures at the track's span (line or mask) over that span, and the heading
+    correction's (yaw and tip chord, service.tracking.heading), in quadrature."""
     cfg = state.cfg
     if track is None or not track.x[2] > 1.0:
         return 0.0
@@ -644,21 +674,29 @@ def _range_floor_frac(state: ChainState, track: TrackState | None) -> float:
         math.sqrt(state.cam.fx * state.cam.fy) * cfg.wingspan_m / float(np.linalg.norm(track.x[:3]))
     )
     floor = cfg.line_span_floor_px if span_px < cfg.line_span_px else cfg.span_floor_px
-    return floor / max(span_px, 1.0)
+    heading = float(getattr(track, "heading_sigma_frac", 0.0))
+    if not (math.isfinite(heading) and heading > 0.0):
+        heading = 0.0
+    return math.hypot(floor / max(span_px, 1.0), heading)
 
 
 def _recent_scatter(
     state: ChainState, track: TrackState | None, fix: CameraFix | None, *, restarted: bool
 ) -> tuple[tuple[float, float], ...]:
     """The recent fixes' (t_s, relative range residual r_meas / r_track - 1), newest last:
-    at most consistency_fixes of them, none older than consistency_window_s."""
+    at most consistency_fixes of them, none older than consistency_window_s. r_meas is the
+    fix's range as the track used it, times its heading factor (a 20 deg crab shortens the
+    range by 4 %: not an inconsistency)."""
     if track is None:
         return ()
     cfg = state.cfg
     hist = () if restarted and track.hits <= 1 else state.range_residuals
     if fix is not None:
         r_track = float(np.linalg.norm(track.x[:3]))
-        hist = (*hist, (track.t_s, fix.range_m / max(r_track, 1e-6) - 1.0))
+        factor = float(getattr(track, "heading_factor", 1.0))
+        if not (math.isfinite(factor) and factor > 0.0):
+            factor = 1.0
+        hist = (*hist, (track.t_s, fix.range_m * factor / max(r_track, 1e-6) - 1.0))
     t_now = track.t_s
     return tuple(h for h in hist if t_now - h[0] <= cfg.consistency_window_s)[
         -cfg.consistency_fixes :

@@ -26,8 +26,15 @@ distance exceeds `gate_chi2` is rejected; `max_rejects` rejections in a row rest
 on the new fixes. A fix identical to the previous one (a frozen frame) or one that does not
 advance the clock is treated as no fix.
 
-Heading compensation (service.tracking.heading) scales each fix by cos(psi) from the
-track's velocity before the update, once the track is confirmed.
+Heading compensation (service.tracking.heading) scales each fix by the span model's
+g(psi) = cos(psi) + k |sin(psi)| before the update. psi is the yaw the track's velocity
+implies (the wing perpendicular to the path; before confirmation the aircraft is taken to
+fly along the line of sight) plus the crab the image shows: the median of the last
+crab_window_s of (image yaw - velocity-implied yaw), so a fin cue that is off now and then
+does not move it, applied only beyond crab_deadband_rad (near zero yaw the fin stands behind
+the fuselage and its cue is biased by a few degrees; g is flat there). The factor's 1-sigma
+(yaw, crab estimate, bias allowance, tip chord) is kept as heading_sigma_frac for the
+reported range floor, not added to the fixes: it does not average out over frames.
 """
 
 from __future__ import annotations
@@ -39,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from service.tracking.heading import UP_CAM, compensate_fix, heading_correction
+from service.tracking.heading import UP_CAM, compensate_fix, heading_correction, span_factor
 from service.tracking.kalman import FloatArray, transition
 from service.tracking.output import CameraFix, TrackOutput, TrackStatus
 from service.tracking.tracker import CHI2_3DOF_999, Prediction, TrackState
@@ -53,10 +60,13 @@ class FilterTrack(TrackState):
     the smoother's segment key); last_fix_pos_m: (3,) previous fix position (frozen-frame
     test); nis_avg: exponentially averaged normalised innovation squared (3 = consistent);
     lost_since_s: when it went lost (None otherwise); yaw_rel_los_rad: the heading
-    correction's yaw last applied (None = not applied); heading_factor: its cos(psi);
-    crab_rad / crab_var_rad2: the yaw to the line of sight estimated from the image yaws
-    (a random walk carried forward by the change of the velocity-implied yaw geo_yaw_rad),
-    None variance = never measured.
+    correction's yaw last applied (None = not applied); heading_factor: its g(psi);
+    heading_sigma_frac: the 1-sigma of g over g (a relative range error that does not
+    average out); crab_obs: the recent image crabs (t_s, image yaw - velocity-implied yaw,
+    1-sigma), rad; crab_rad / crab_sigma_rad: their robust estimate (median) and its
+    1-sigma, None = not measured; crab_applied_rad: the crab last applied to a fix (0 =
+    none); geo_from_track: whether the velocity-implied yaw geo_yaw_rad came
+    from the track's velocity (else the line of sight was assumed).
     """
 
     streak: int = 0
@@ -67,19 +77,28 @@ class FilterTrack(TrackState):
     yaw_rel_los_rad: float | None = None
     heading_factor: float = 1.0
     n_updates: int = 0
+    heading_sigma_frac: float = 0.0
+    crab_applied_rad: float = 0.0
+    crab_obs: tuple[tuple[float, float, float], ...] = ()
     crab_rad: float = 0.0
-    crab_var_rad2: float | None = None
-    geo_yaw_rad: float | None = None
+    crab_sigma_rad: float | None = None
     geo_from_track: bool = False
+    geo_yaw_rad: float | None = None
 
 
 # The track's velocity defines the wing's direction once it is this fast and this certain.
 MIN_HEADING_SPEED_MPS = 5.0
 MAX_HEADING_VEL_SIGMA_MPS = 5.0
+# ... and its direction known this well (a young track's velocity would turn the wing by
+# tens of degrees; until then the aircraft is taken to fly along the line of sight).
+MAX_HEADING_DIR_SIGMA_RAD = 0.035
 # Speed assumed for a track whose velocity is not yet known (only its direction matters).
 APPROACH_SPEED_MPS = 30.0
 # Fixes farther than this are not an aircraft on approach (and would overflow squares).
 MAX_RANGE_M = 1e6
+# Most image crabs kept (2 s at 30 fps); 1.2533: the median's standard error over the mean's.
+MAX_CRAB_OBS = 60
+MEDIAN_EFFICIENCY = 1.2533
 
 
 def measurement(pos_cam_m: FloatArray) -> FloatArray:
@@ -122,6 +141,16 @@ def process_noise(
     return q
 
 
+def _direction_sigma_rad(vel_mps: FloatArray, vel_cov_m2ps2: FloatArray) -> float:
+    """1-sigma of the velocity's direction: the cross-velocity spread over the speed, rad."""
+    speed = float(np.linalg.norm(vel_mps))
+    if not speed > 0.0:
+        return math.inf
+    vhat = vel_mps / speed
+    cross_var = float(np.trace(vel_cov_m2ps2) - vhat @ vel_cov_m2ps2 @ vhat)
+    return math.sqrt(max(cross_var, 0.0) / 2.0) / speed
+
+
 def _finite_fix(fix: CameraFix | None) -> CameraFix | None:
     """The fix if it is usable (finite, in front of the camera, positive range and sigma)."""
     if fix is None:
@@ -154,10 +183,12 @@ class ApproachFilter:
     Mahalanobis distance (3 dof); max_rejects: consecutive rejected fixes that restart the
     track; meas_sigma_scale: multiplies the fix's 1-sigma (vision's sigma calibration);
     heading: apply the heading correction; crab_rad / crab_sigma_rad: assumed crab and its
-    allowance; nis_alpha: weight of the newest NIS in its running average; crab_q_rad2ps:
-    random-walk rate of the image-estimated crab (rad^2/s); crab_gate_rad: image yaws
-    farther than this from the crab estimate (once settled) are ignored;
-    crab_deadband_rad: an image-estimated crab smaller than this is not applied.
+    allowance; nis_alpha: weight of the newest NIS in its running average; crab_window_s /
+    crab_min_obs: the image crab is the median of the image crabs of the last crab_window_s,
+    used from crab_min_obs of them; crab_bias_sigma_rad: systematic error of the fin cue
+    allowed for (measured -0.7 to +0.9 deg on the simulator's 10 and 20 deg crabs within
+    300 m); crab_deadband_rad: an image-estimated crab smaller than this is not applied
+    (then it counts, with its 1-sigma, as an allowance).
     """
 
     q_along_m2ps3: float = 0.05
@@ -175,8 +206,9 @@ class ApproachFilter:
     crab_rad: float = 0.0
     crab_sigma_rad: float = 0.0
     nis_alpha: float = 0.05
-    crab_q_rad2ps: float = 3e-4
-    crab_gate_rad: float = 0.1
+    crab_window_s: float = 1.5
+    crab_min_obs: int = 5
+    crab_bias_sigma_rad: float = 0.017
     crab_deadband_rad: float = 0.1
     up_cam: tuple[float, float, float] = (float(UP_CAM[0]), float(UP_CAM[1]), float(UP_CAM[2]))
 
@@ -216,20 +248,27 @@ class ApproachFilter:
             if ft.status in (TrackStatus.TENTATIVE, TrackStatus.LOST) or (
                 ft.rejected_in_row + 1 >= self.max_rejects
             ):
-                return self.start(fix, t_s)
+                # The same aircraft (its fixes stopped fitting the track): its crab, a
+                # property of the wind, carries over to the new track.
+                return self.start(fix, t_s, prior=ft)
         return self._miss(ft, x, p, t_s, rejected=fix is not None)
 
     # -- pieces -----------------------------------------------------------------------------
 
-    def start(self, fix: CameraFix, t_s: float) -> FilterTrack:
+    def start(self, fix: CameraFix, t_s: float, prior: FilterTrack | None = None) -> FilterTrack:
         """A tentative track on one (heading-corrected) fix, at rest with a wide velocity
-        prior."""
+        prior; prior: the track it replaces, whose recent image crabs it keeps."""
         x = np.concatenate([fix.pos_cam_m, np.zeros(3)])
         p = np.zeros((6, 6))
         p[:3, :3] = fix.cov_cam_m2 * self.meas_sigma_scale**2
         p[3:, 3:] = np.eye(3) * self.init_vel_sigma_mps**2
         bare = FilterTrack(x, p, t_s, TrackStatus.TENTATIVE, 1, 0, t_s, 0)
-        fixc, yaw, factor, extra = self._compensated(bare, x, p, fix, 0.0)
+        if prior is not None:
+            bare = replace(
+                bare, crab_obs=prior.crab_obs, geo_from_track=prior.geo_from_track,
+                geo_yaw_rad=prior.geo_yaw_rad,
+            )  # fmt: skip
+        fixc, yaw, factor, extra = self._compensated(bare, x, p, fix, t_s)
         x[:3] = fixc.pos_cam_m
         p[:3, :3] = fixc.cov_cam_m2 * self.meas_sigma_scale**2
         status = TrackStatus.CONFIRMED if self.confirm_hits <= 1 else TrackStatus.TENTATIVE
@@ -252,48 +291,56 @@ class ApproachFilter:
         q = process_noise(dt, track.x[:3], self.q_along_m2ps3, self.q_cross_m2ps3)
         return f @ track.x, f @ track.p @ f.T + q
 
-    def _crab(  # noqa: PLR0917 - one call site
-        self,
-        ft: FilterTrack,
-        fix: CameraFix,
-        vel: FloatArray,
-        vel_cov: FloatArray,
-        dt_s: float,
-        from_track: bool,
-    ) -> tuple[float, float | None, float | None]:
-        """(image-based yaw estimate, its variance, velocity-implied yaw) after this fix.
+    def _crab(
+        self, ft: FilterTrack, fix: CameraFix, geo: float | None, from_track: bool, t_s: float
+    ) -> tuple[tuple[tuple[float, float, float], ...], float, float | None]:
+        """(recent image crabs, their median, its 1-sigma or None) after this fix.
 
-        The estimate is carried forward by the change of the velocity-implied yaw (the line
-        of sight turns as the aircraft passes) plus a random walk, then updated with the
-        image yaw (scalar Kalman filter, gated once settled)."""
-        geo_c = heading_correction(fix.pos_cam_m, vel, vel_cov, up_cam=np.asarray(self.up_cam))
-        geo = None if geo_c is None else geo_c.yaw_rel_los_rad
-        est, var = ft.crab_rad, ft.crab_var_rad2
-        if var is not None:
-            var += self.crab_q_rad2ps * dt_s
-            if geo is not None and ft.geo_yaw_rad is not None and ft.geo_from_track == from_track:
-                est += geo - ft.geo_yaw_rad
+        An image crab is the fix's image yaw minus the velocity-implied yaw geo: in a steady
+        crab it stays put while the line of sight turns. The observations restart when the
+        velocity source changes (geo's meaning changes with it)."""
+        obs = ft.crab_obs
+        if ft.geo_from_track != from_track:
+            # The velocity source changed: re-base the stored crabs on the new geo.
+            if geo is None or ft.geo_yaw_rad is None:
+                obs = ()
+            else:
+                shift = ft.geo_yaw_rad - geo
+                obs = tuple((t, c + shift, si) for t, c, si in obs)
         yi, si = fix.yaw_img_rad, fix.sigma_yaw_img_rad
-        if yi is None or si is None or not (math.isfinite(yi) and math.isfinite(si) and si > 0):
-            return est, var, geo
-        if var is None:
-            return yi, si * si, geo
-        if var < (0.5 * self.crab_gate_rad) ** 2 and abs(yi - est) > self.crab_gate_rad:
-            return est, var, geo
-        k = var / (var + si * si)
-        return est + k * (yi - est), (1.0 - k) * var, geo
+        if (
+            geo is not None
+            and yi is not None
+            and si is not None
+            and math.isfinite(yi)
+            and math.isfinite(si)
+            and si > 0.0
+        ):
+            obs = (*obs, (t_s, yi - geo, si))
+        obs = tuple(o for o in obs if t_s - o[0] <= self.crab_window_s)[-MAX_CRAB_OBS:]
+        if len(obs) < max(self.crab_min_obs, 1):
+            return obs, 0.0, None
+        vals = np.array([o[1] for o in obs])
+        med = float(np.median(vals))
+        n = len(vals)
+        spread = 1.4826 * float(np.median(np.abs(vals - med)))
+        sig_each = float(np.sqrt(np.mean(np.square([o[2] for o in obs]))))
+        sigma = MEDIAN_EFFICIENCY * max(spread, sig_each) / math.sqrt(n)
+        return obs, med, math.hypot(sigma, self.crab_bias_sigma_rad)
 
     def _compensated(
-        self, ft: FilterTrack, x: FloatArray, p: FloatArray, fix: CameraFix, dt_s: float
+        self, ft: FilterTrack, x: FloatArray, p: FloatArray, fix: CameraFix, t_s: float
     ) -> tuple[CameraFix, float | None, float, dict[str, Any]]:
         """The fix corrected for the wing's angle to the line of sight, its yaw and factor,
-        and the new image-yaw fields of the track.
+        and the new heading fields of the track.
 
         Before the track is confirmed its velocity means little: the aircraft is then taken
         to fly along the line of sight (only the crab counts), so the correction does not
         jump at confirmation."""
-        keep = {"crab_rad": ft.crab_rad, "crab_var_rad2": ft.crab_var_rad2,
-                "geo_yaw_rad": ft.geo_yaw_rad, "geo_from_track": ft.geo_from_track}  # fmt: skip
+        keep = {"crab_obs": ft.crab_obs, "crab_rad": ft.crab_rad,
+                "crab_sigma_rad": ft.crab_sigma_rad, "geo_from_track": ft.geo_from_track,
+                "heading_sigma_frac": ft.heading_sigma_frac,
+                "crab_applied_rad": ft.crab_applied_rad, "geo_yaw_rad": ft.geo_yaw_rad}  # fmt: skip
         if not self.heading:
             return fix, None, 1.0, keep
         up = np.asarray(self.up_cam)
@@ -303,32 +350,62 @@ class ApproachFilter:
             ft.status in (TrackStatus.CONFIRMED, TrackStatus.COASTING)
             and speed >= MIN_HEADING_SPEED_MPS
             and float(np.trace(vel_cov)) < 3.0 * MAX_HEADING_VEL_SIGMA_MPS**2
+            and _direction_sigma_rad(vel, vel_cov) < MAX_HEADING_DIR_SIGMA_RAD
         )
         if not from_track:
             u = fix.pos_cam_m / float(np.linalg.norm(fix.pos_cam_m))
             vel, vel_cov = -APPROACH_SPEED_MPS * u, np.eye(3) * APPROACH_SPEED_MPS**2 * 0.01
-        crab, crab_var, geo = self._crab(ft, fix, vel, vel_cov, dt_s, from_track)
-        new = {"crab_rad": crab, "crab_var_rad2": crab_var, "geo_yaw_rad": geo,
-               "geo_from_track": from_track}  # fmt: skip
+        geo_c = heading_correction(fix.pos_cam_m, vel, vel_cov, up_cam=up, crab_rad=self.crab_rad)
+        geo = None if geo_c is None else geo_c.yaw_rel_los_rad
+        obs, crab, crab_sig = self._crab(ft, fix, geo, from_track, t_s)
         offset, sig = 0.0, self.crab_sigma_rad
-        if crab_var is not None and geo is not None and abs(crab - geo) > self.crab_deadband_rad:
-            # The image cue carries a bias of a few degrees near zero yaw (measured on the
-            # simulator), so only a clear crab is applied; below it cos(psi) changes little.
-            offset, sig = crab - geo, math.sqrt(crab_var)
+        if crab_sig is not None:
+            if abs(crab) > self.crab_deadband_rad:
+                offset, sig = crab, math.hypot(crab_sig, self.crab_sigma_rad)
+            else:
+                # Not applied: the crab the image saw is then an error allowance.
+                sig = math.hypot(crab, crab_sig, self.crab_sigma_rad)
         corr = heading_correction(
             fix.pos_cam_m, vel, vel_cov, up_cam=up, crab_rad=self.crab_rad,
-            crab_sigma_rad=sig, yaw_offset_rad=offset,
+            crab_sigma_rad=sig, yaw_offset_rad=offset, chord_ratio=fix.chord_ratio,
+            chord_ratio_sigma=fix.sigma_chord_ratio,
         )  # fmt: skip
-        if corr is None:
+        new: dict[str, Any] = {"crab_obs": obs, "crab_rad": crab, "crab_sigma_rad": crab_sig,
+                               "geo_from_track": from_track, "heading_sigma_frac": 0.0,
+                               "crab_applied_rad": ft.crab_applied_rad,
+                               "geo_yaw_rad": geo}  # fmt: skip
+        if corr is None or not corr.factor > 0.0:
             return fix, None, 1.0, new
-        return compensate_fix(fix, corr), corr.yaw_rel_los_rad, corr.factor, new
+        new["heading_sigma_frac"] = corr.sigma_factor / corr.factor
+        new["crab_applied_rad"] = offset
+        return compensate_fix(fix, corr, add_sigma=False), corr.yaw_rel_los_rad, corr.factor, new
+
+    def _rescale(
+        self, ft: FilterTrack, fix: CameraFix, yaw: float | None, new_crab: float
+    ) -> float:
+        """The factor by which the track's scale changes when the applied crab does.
+
+        Monocular ranging knows the scale of the whole track only through the span model:
+        when the crab estimate moves (it is first measured, or crosses the deadband), every
+        earlier fix was scaled by the old g, so the state is re-scaled by g(new) / g(old) at
+        the current yaw instead of taking the step as a sudden jump in range."""
+        old = ft.crab_applied_rad
+        if yaw is None or new_crab == old or not (math.isfinite(old) and math.isfinite(yaw)):
+            return 1.0
+        g_new = span_factor(yaw, fix.chord_ratio)
+        g_old = span_factor(yaw - new_crab + old, fix.chord_ratio)
+        if not (g_new > 0.0 and g_old > 0.0):
+            return 1.0
+        return g_new / g_old
 
     def _try_update(
         self, ft: FilterTrack, x: FloatArray, p: FloatArray, raw: CameraFix, t_s: float
     ) -> FilterTrack | None:
         """The updated track, or None when the fix falls outside the gate."""
-        dt = max(0.0, t_s - ft.t_s)
-        fix, yaw, factor, extra = self._compensated(ft, x, p, raw, dt)
+        fix, yaw, factor, extra = self._compensated(ft, x, p, raw, t_s)
+        scale = self._rescale(ft, raw, yaw, float(extra["crab_applied_rad"]))
+        if scale != 1.0:
+            x, p = x * scale, p * scale * scale
         jac_fix = measurement_jacobian(fix.pos_cam_m)
         r = jac_fix @ fix.cov_cam_m2 @ jac_fix.T * self.meas_sigma_scale**2
         z = measurement(fix.pos_cam_m)
@@ -391,9 +468,11 @@ class ApproachFilter:
             x, p, t_s, status, hits, misses, ft.last_fix_t_s, rejects,
             streak=0, started_t_s=ft.started_t_s, last_fix_pos_m=ft.last_fix_pos_m,
             nis_avg=ft.nis_avg, lost_since_s=lost_since, yaw_rel_los_rad=ft.yaw_rel_los_rad,
-            heading_factor=ft.heading_factor, n_updates=ft.n_updates, crab_rad=ft.crab_rad,
-            crab_var_rad2=ft.crab_var_rad2, geo_yaw_rad=ft.geo_yaw_rad,
-            geo_from_track=ft.geo_from_track,
+            heading_factor=ft.heading_factor, n_updates=ft.n_updates,
+            heading_sigma_frac=ft.heading_sigma_frac, crab_applied_rad=ft.crab_applied_rad,
+            crab_obs=ft.crab_obs,
+            crab_rad=ft.crab_rad, crab_sigma_rad=ft.crab_sigma_rad,
+            geo_from_track=ft.geo_from_track, geo_yaw_rad=ft.geo_yaw_rad,
         )  # fmt: skip
 
 

@@ -2,21 +2,33 @@
 
 Paper B assumes the wing is perpendicular to the line of sight. When the aircraft's wing
 makes an angle psi with the plane perpendicular to the line of sight (unit vector u), the
-subtended angle shrinks to theta ~= b cos(psi) / R, so the measured range R_meas = b / theta
-is too long by 1 / cos(psi):
+wing tips subtend theta ~= b cos(psi) / R, so the range R_meas = b / theta measured under
+paper B's assumption is too long by 1 / cos(psi) (paper B's correction, Table 3).
 
-    R = c R_meas,    c = sqrt(1 - (d . u)^2) = cos(psi)           (d: unit wing direction)
+The tips the vision finds are the outermost points of the silhouette, not the tips'
+mid-chord points (where the wingspan b is defined): yawed by psi, each tip's chord c
+projects c/2 |sin psi| beyond it, the leading-edge corner of one tip and the trailing-edge
+corner of the other. The measured span is therefore
 
-Where the wing points comes from the track: in straight flight without crab the wing is
-horizontal and perpendicular to the velocity, d = normalise(v x up). Its uncertainty comes
-from the velocity covariance (sigma_psi ~ sigma_v_cross / |v|) and, for a crab the track
-cannot see (wind from the side turns the body, not the path), from an allowance
-`crab_sigma_rad` around an assumed crab angle. The extra range variance is
-(dR/dpsi sigma_psi)^2 = (R tan(psi) sigma_psi)^2 to first order, plus the second-order bias
-variance (R sigma_psi^2 / 2)^2 near psi = 0, both added along the line of sight.
+    w(psi) = (f / R) (b cos psi + c_seen |sin psi|)                 (span model)
 
-The image cue to a crab (fuselage off the tip midpoint, near wing longer and lower) is not
-measured by the chain yet; `crab_rad` is the hook for it.
+with c_seen the part of the tip chord that stands out of the sky: the thin edges of the
+aerofoil fade below the detection threshold near the corners, and which edge fades depends
+on its lighting (measured on the simulator's light aircraft, tip chord 0.9 m: the leading
+edge corner shows 0.5-0.75 of its half chord, the trailing edge corner between nothing and
+0.9 of it as the sun moves round; see docs/core.md). The range correction is
+
+    R = g(psi) R_meas,    g(psi) = cos psi + k |sin psi|,    k = c_seen / b
+
+(k = 0 is paper B's cos psi). Where the wing points comes from the track: in straight flight
+without crab the wing is horizontal and perpendicular to the velocity, d = normalise(v x up),
+psi = asin(d . u); in a crab (wind from the side turns the body, not the path) the track
+cannot see it and the image must (yaw_from_fin: the fin stands off the tips' midpoint).
+
+Uncertainty: sigma_g^2 = (g'(psi) sigma_psi)^2 + (g''(psi) sigma_psi^2 / 2)^2
++ (|sin psi| sigma_k)^2 with g' = -sin psi + k sgn(psi) cos psi. The yaw and c_seen errors are
+systematic over seconds (a bias of the fin cue, the lighting of a tip), so the filter does
+not average them away: the chain reports sigma_g as a range floor (service.pipeline).
 
 Pure functions, camera frame (x right, y down, z forward), SI units.
 """
@@ -36,16 +48,40 @@ from service.tracking.output import CameraFix
 
 # Camera frame "up" (y is down); a level camera's up axis.
 UP_CAM = np.array([0.0, -1.0, 0.0])
+# yaw_from_fin: the fin's pixels must stand out by this fraction of the wing's contrast
+# (cloud residue drifting behind the aircraft is a few grey levels, the aircraft tens; a
+# fin lit from the side showed ~20 % of the wing's contrast on the simulator's approach).
+FIN_CONTRAST_FRAC = 0.12
 
 
 @dataclass(frozen=True, slots=True)
 class HeadingCorrection:
-    """factor: c = cos(psi) applied to the range; yaw_rel_los_rad: psi (signed, + = right
-    wing tip farther); sigma_factor: 1-sigma of c."""
+    """factor: g(psi) = cos(psi) + k |sin(psi)| applied to the range; yaw_rel_los_rad: psi
+    (signed, + = right wing tip farther); sigma_factor: 1-sigma of g."""
 
     factor: float
     yaw_rel_los_rad: float
     sigma_factor: float
+
+
+def span_factor(psi_rad: float, chord_ratio: float = 0.0) -> float:
+    """g(psi) = cos(psi) + k |sin(psi)|: the measured span over the span of a wing that
+    faces the camera, k = c_seen / b (the span model of the module docstring)."""
+    return math.cos(psi_rad) + chord_ratio * abs(math.sin(psi_rad))
+
+
+def span_factor_sigma(
+    psi_rad: float, sigma_psi_rad: float, chord_ratio: float = 0.0, sigma_ratio: float = 0.0
+) -> float:
+    """1-sigma of g(psi) for a yaw error sigma_psi_rad and a chord ratio error sigma_ratio
+    (first order, plus the second-order term that dominates near psi = 0)."""
+    s, c = math.sin(psi_rad), math.cos(psi_rad)
+    sgn = 1.0 if psi_rad >= 0.0 else -1.0
+    slope = -s + chord_ratio * sgn * c
+    curve = -c - chord_ratio * abs(s)
+    first = abs(slope) * sigma_psi_rad
+    second = 0.5 * abs(curve) * sigma_psi_rad**2
+    return math.sqrt(first**2 + second**2 + (abs(s) * sigma_ratio) ** 2)
 
 
 def _rotate_about(v: FloatArray, axis: FloatArray, angle_rad: float) -> FloatArray:
@@ -84,10 +120,13 @@ def heading_correction(
     crab_sigma_rad: float = 0.0,
     min_speed_mps: float = 5.0,
     yaw_offset_rad: float = 0.0,
+    chord_ratio: float = 0.0,
+    chord_ratio_sigma: float = 0.0,
 ) -> HeadingCorrection | None:
-    """The range factor c = cos(psi) (see the module docstring) or None if the track's
-    velocity cannot tell where the wing points (too slow, non-finite). yaw_offset_rad is
-    added to psi (a crab estimated from the image); crab_sigma_rad is its 1-sigma."""
+    """The range factor g(psi) (see the module docstring) or None if the track's velocity
+    cannot tell where the wing points (too slow, non-finite). yaw_offset_rad is added to psi
+    (a crab estimated from the image); crab_sigma_rad is its 1-sigma; chord_ratio /
+    chord_ratio_sigma: k = c_seen / b of the span model and its 1-sigma."""
     pos = np.asarray(pos_cam_m, dtype=np.float64)
     vel = np.asarray(vel_cam_mps, dtype=np.float64)
     cov = np.asarray(vel_cov_m2ps2, dtype=np.float64)
@@ -104,25 +143,30 @@ def heading_correction(
     if not math.isfinite(yaw_offset_rad):
         return None
     psi = math.asin(float(np.clip(d @ u, -1.0, 1.0))) + yaw_offset_rad
-    factor = max(math.cos(psi), 0.0)
+    k = chord_ratio if math.isfinite(chord_ratio) and chord_ratio > 0.0 else 0.0
+    sk = chord_ratio_sigma if math.isfinite(chord_ratio_sigma) and chord_ratio_sigma > 0 else 0.0
+    factor = max(span_factor(psi, k), 0.0)
     # Direction of the velocity: its cross-velocity spread over the speed (radians).
     vhat = vel / speed
     cross_var = float(np.trace(cov) - vhat @ cov @ vhat)
     sigma_psi = math.sqrt(max(cross_var, 0.0) / 2.0) / speed
     sigma_psi = math.hypot(sigma_psi, crab_sigma_rad)
-    sigma_factor = math.hypot(abs(math.sin(psi)) * sigma_psi, 0.5 * sigma_psi**2)
-    return HeadingCorrection(factor, psi, sigma_factor)
+    return HeadingCorrection(factor, psi, span_factor_sigma(psi, sigma_psi, k, sk))
 
 
-def compensate_fix(fix: CameraFix, corr: HeadingCorrection) -> CameraFix:
-    """The fix with its range multiplied by corr.factor and the factor's uncertainty added
-    along the line of sight (covariance (3, 3) stays symmetric positive definite)."""
+def compensate_fix(fix: CameraFix, corr: HeadingCorrection, *, add_sigma: bool = True) -> CameraFix:
+    """The fix with its range multiplied by corr.factor and (add_sigma) the factor's
+    uncertainty added along the line of sight (covariance (3, 3) stays symmetric positive
+    definite). The approach filter passes add_sigma=False: the factor's error is systematic
+    over seconds, white measurement noise would let the filter average it away; the chain
+    reports it as a range floor instead."""
     c = corr.factor
     if not (math.isfinite(c) and c > 0.0):
         return fix
     r = fix.range_m * c
     u = fix.pos_cam_m / float(np.linalg.norm(fix.pos_cam_m))
-    sigma_r = math.hypot(fix.sigma_range_m * c, fix.range_m * corr.sigma_factor)
+    extra_sigma = corr.sigma_factor if add_sigma and math.isfinite(corr.sigma_factor) else 0.0
+    sigma_r = math.hypot(fix.sigma_range_m * c, fix.range_m * extra_sigma)
     extra = sigma_r**2 - (fix.sigma_range_m * c) ** 2
     cov = fix.cov_cam_m2 * c * c + extra * np.outer(u, u)
     return CameraFix(
@@ -156,20 +200,25 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
     wingspan_m: float,
     fin_arm_m: float,
     k_sigma: float = 4.0,
+    tip_chord_seen_m: float = 0.0,
+    contrast_frac: float = FIN_CONTRAST_FRAC,
 ) -> ImageYaw | None:
     """psi from where the fin stands between the wing tips (issue 4's image cue to a crab).
 
     Nearly head-on, the top of the fin, fin_arm_m behind the wing tips, appears offset from
-    the tip midpoint along the wing line by -fin_arm sin(psi) while the half span shrinks to
-    (b / 2) cos(psi), so
+    the tip midpoint along the wing line by fin_arm sin(psi) (q = offset / span, signed)
+    while the measured span is b cos(psi) + c_seen |sin(psi)| (the span model of the module
+    docstring, c_seen = tip_chord_seen_m), so
 
-        tan(psi) = (offset / span) * b / fin_arm
+        tan(psi) = q b / (fin_arm - |q| c_seen)
 
     (measured along the wing line in the image, so bank largely cancels). The fin is the
-    narrow peak of the silhouette's height profile above the wing line (pixels of
-    |diff| > k sigma, in the connected components that lie on the wing line, within 0.3
-    span of the midpoint): the column of greatest prominence
-    over the profile 6 % of the span to either side (a prop disc or canopy is a broad dome).
+    narrow peak of the silhouette's height profile above the wing line (pixels of |diff|
+    above k sigma and above contrast_frac of the wing's own contrast, the 90th percentile of
+    |diff| along the wing line: faint residue of clouds drifting behind the aircraft is
+    not part of it; in the connected components that lie on the wing line, within 0.3 span
+    of the midpoint): the column of greatest prominence over the profile 6 % of the span to
+    either side (a prop disc or canopy is a broad dome).
     diff: (h, w) difference image (frame - background), origin_xy its top-left pixel;
     tips_uv: (2, 2) pixel tips. None when the silhouette does not show a fin.
     """
@@ -188,7 +237,8 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
     if up[1] > 0:
         up = -up
     mid = 0.5 * (tips[0] + tips[1]) - np.asarray(origin_xy, dtype=np.float64)
-    mask = (np.abs(d) > k_sigma * noise_sigma).astype(np.uint8)
+    thr = _fin_threshold(d, mid, e, up, span, k_sigma * noise_sigma, contrast_frac)
+    mask = (np.abs(d) > thr).astype(np.uint8)
     n_lab, labels = cv2.connectedComponents(mask, connectivity=8)
     vs, us = np.nonzero(mask)
     if len(us) < 3 or n_lab < 2:
@@ -225,9 +275,43 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
     n = len(top)
     offset = float(np.mean(top)) - 0.3 * span + 0.5
     sigma_off = math.hypot(0.5, float(np.std(top)) / math.sqrt(n))
-    tan_psi = offset / span * wingspan_m / fin_arm_m
+    q = offset / span
+    lever = fin_arm_m - abs(q) * max(tip_chord_seen_m, 0.0)
+    if not lever > 0.5 * fin_arm_m:
+        return None
+    tan_psi = q * wingspan_m / lever
     if not abs(tan_psi) < 1.0:
         return None
     psi = math.atan(tan_psi)
-    sigma = (sigma_off / span) * (wingspan_m / fin_arm_m) * math.cos(psi) ** 2
+    sigma = (sigma_off / span) * (wingspan_m / lever) * math.cos(psi) ** 2
     return ImageYaw(psi, sigma, offset, n)
+
+
+def _fin_threshold(  # noqa: PLR0917 - the patch and the wing line's frame
+    d: FloatArray,
+    mid: FloatArray,
+    e: FloatArray,
+    up: FloatArray,
+    span: float,
+    floor: float,
+    contrast_frac: float,
+) -> float:
+    """The silhouette threshold of yaw_from_fin: floor (k sigma of the noise), raised to
+    contrast_frac of the 90th percentile of |diff| within max(1.5 px, 2 % span) of the wing
+    line between 0.4 span either side of the midpoint (the wing's own contrast)."""
+    if not contrast_frac > 0.0:
+        return floor
+    h, w = d.shape
+    x0, x1 = max(0, int(mid[0] - 0.45 * span)), min(w, int(mid[0] + 0.45 * span) + 1)
+    y0, y1 = max(0, int(mid[1] - 0.3 * span)), min(h, int(mid[1] + 0.3 * span) + 1)
+    if x1 <= x0 or y1 <= y0:
+        return floor
+    vv, uu = np.mgrid[y0:y1, x0:x1]
+    ru, rv = uu - mid[0], vv - mid[1]
+    s = ru * e[0] + rv * e[1]
+    t = ru * up[0] + rv * up[1]
+    band = (np.abs(t) <= max(1.5, 0.02 * span)) & (np.abs(s) < 0.4 * span)
+    if not band.any():
+        return floor
+    ref = float(np.percentile(np.abs(d[y0:y1, x0:x1][band]), 90.0))
+    return max(floor, contrast_frac * ref)

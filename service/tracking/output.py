@@ -55,6 +55,11 @@ class CameraFix:
     # radians; None when the image did not show it.
     yaw_img_rad: float | None = None
     sigma_yaw_img_rad: float | None = None
+    # The span model of the measured tips: span = (f / R) (b cos psi + k b |sin psi|), k the
+    # tip chord seen beyond the tips over the wingspan, and its 1-sigma
+    # (service.tracking.heading; 0 = the tips are the mid-chord points, paper B's cos psi).
+    chord_ratio: float = 0.0
+    sigma_chord_ratio: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
