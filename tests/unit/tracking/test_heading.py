@@ -11,6 +11,8 @@ from service.tracking.heading import (
     HeadingCorrection,
     compensate_fix,
     heading_correction,
+    span_factor,
+    span_factor_sigma,
     wing_direction_cam,
 )
 from service.tracking.output import CameraFix
@@ -87,3 +89,51 @@ def test_compensate_fix_shortens_the_range_and_widens_its_sigma() -> None:
     assert np.all(np.linalg.eigvalsh(out.cov_cam_m2) > 0)
     same = compensate_fix(fix, HeadingCorrection(math.nan, 0.0, 0.0))
     assert same is fix
+
+
+@pytest.mark.parametrize("yaw_deg", [-20.0, -7.0, 0.0, 3.0, 10.0, 20.0])
+@pytest.mark.parametrize("chord_m", [0.0, 0.45, 0.9])
+def test_span_model_recovers_the_range_of_a_yawed_wing_whose_tip_chord_shows(
+    yaw_deg: float, chord_m: float
+) -> None:
+    # The measured span holds b cos psi + c |sin psi| (outermost points, the tip chord seen
+    # beyond the mid-chord tips): R_meas = R b / (b cos psi + c |sin psi|).
+    b, r_true = 8.5, 250.0
+    a = math.radians(yaw_deg)
+    pos = np.array([0.0, 0.0, r_true])
+    vel = 30.0 * np.array([math.sin(a), 0.0, -math.cos(a)])
+    r_meas = r_true * b / (b * math.cos(a) + chord_m * abs(math.sin(a)))
+    corr = heading_correction(pos, vel, VEL_COV, chord_ratio=chord_m / b)
+    assert corr is not None
+    assert corr.factor == pytest.approx(span_factor(a, chord_m / b), abs=1e-12)
+    assert r_meas * corr.factor == pytest.approx(r_true, rel=1e-9)
+
+
+def test_span_factor_is_even_in_the_yaw_and_paper_b_without_chord() -> None:
+    for a in (0.05, 0.2, 0.35):
+        assert span_factor(a, 0.06) == pytest.approx(span_factor(-a, 0.06))
+        assert span_factor(a) == pytest.approx(math.cos(a))
+    assert span_factor(0.0, 0.06) == 1.0
+
+
+def test_span_factor_sigma_matches_the_spread_of_g_under_yaw_and_chord_errors() -> None:
+    rng = np.random.default_rng(7)
+    psi, s_psi, k, s_k = math.radians(18.0), math.radians(1.5), 0.05, 0.02
+    draws = [
+        span_factor(psi + rng.normal(0.0, s_psi), k + rng.normal(0.0, s_k)) for _ in range(20000)
+    ]
+    assert span_factor_sigma(psi, s_psi, k, s_k) == pytest.approx(float(np.std(draws)), rel=0.05)
+    # Near zero yaw the chord term's kink makes the yaw error count at k per radian.
+    near = [span_factor(rng.normal(0.0, s_psi), k) for _ in range(20000)]
+    assert span_factor_sigma(0.0, s_psi, k) >= 0.9 * float(np.std(near))
+
+
+def test_compensate_fix_can_leave_the_sigma_to_the_range_floor() -> None:
+    pos = np.array([10.0, -20.0, 400.0])
+    r = float(np.linalg.norm(pos))
+    u = pos / r
+    cov = 2.0**2 * np.outer(u, u) + 0.05**2 * (np.eye(3) - np.outer(u, u))
+    fix = CameraFix(1.0, pos, cov, r, 2.0)
+    out = compensate_fix(fix, HeadingCorrection(0.95, 0.32, 0.01), add_sigma=False)
+    assert out.range_m == pytest.approx(0.95 * r)
+    assert out.sigma_range_m == pytest.approx(0.95 * 2.0)

@@ -9,11 +9,11 @@ import cv2
 import numpy as np
 import pytest
 
-from service.tracking.filter import ApproachFilter
-from service.tracking.heading import yaw_from_fin
+from service.tracking.filter import ApproachFilter, FilterTrack
+from service.tracking.heading import heading_correction, yaw_from_fin
 from service.tracking.output import CameraFix, TrackStatus
 
-from ._approach import fixes
+from ._approach import fixes, true_pos
 
 B_M, ARM_M = 8.5, 3.83
 
@@ -87,32 +87,116 @@ def test_none_when_the_image_shows_no_fin(case: str) -> None:
     assert yaw_from_fin(diff, (0, 0), tips, noise, B_M, ARM_M) is None
 
 
-def _crabbed(fix: CameraFix, yaw_rad: float, rng: np.random.Generator) -> CameraFix:
-    """The fix a crabbed aircraft gives: range too long by 1 / cos(yaw), plus the image yaw."""
-    k = 1.0 / math.cos(yaw_rad)
+def test_faint_cloud_residue_beside_the_fin_does_not_move_it() -> None:
+    # Residue of a drifting cloud (a tenth of the aircraft's contrast, well above k sigma of
+    # the noise) rises above the wing on the other side: only pixels with a fraction of the
+    # aircraft's own contrast form the silhouette.
+    diff, tips = _silhouette(18.0)
+    cv2.rectangle(diff, (132, 90), (138, 131), 4.0, -1)
+    got = yaw_from_fin(diff, (0, 0), tips, 0.5, B_M, ARM_M)
+    assert got is not None
+    assert math.degrees(got.yaw_rel_los_rad) == pytest.approx(18.0, abs=1.0)
+    blind = yaw_from_fin(diff, (0, 0), tips, 0.5, B_M, ARM_M, contrast_frac=0.0)
+    assert blind is not None and abs(math.degrees(blind.yaw_rel_los_rad) - 18.0) > 3.0
+
+
+def test_tip_chord_in_the_span_is_allowed_for() -> None:
+    # The measured span is b cos psi + c |sin psi|: tan psi = q b / (arm - |q| c).
+    yaw, c = math.radians(20.0), 0.45
+    span = 150.0 * (math.cos(yaw) + c / B_M * math.sin(yaw))
+    q = ARM_M * math.sin(yaw) * 150.0 / B_M / span
+    diff, tips = _silhouette(20.0)
+    got0 = yaw_from_fin(diff, (0, 0), tips, 2.0, B_M, ARM_M)
+    assert got0 is not None
+    # the same fin offset over a longer span: with c the yaw comes out as before
+    scale = span / (150.0 * math.cos(yaw))
+    mid = tips.mean(axis=0)
+    long_tips = mid + (tips - mid) * scale
+    plain = yaw_from_fin(diff, (0, 0), long_tips, 2.0, B_M, ARM_M)
+    chord = yaw_from_fin(diff, (0, 0), long_tips, 2.0, B_M, ARM_M, tip_chord_seen_m=c)
+    assert plain is not None and chord is not None
+    assert chord.yaw_rel_los_rad > plain.yaw_rel_los_rad
+    assert math.tan(chord.yaw_rel_los_rad) == pytest.approx(
+        q * B_M / (ARM_M - abs(q) * c), rel=0.06
+    )
+
+
+CRAB_RAD = math.radians(20.0)
+
+
+def _crabbed(
+    t_s: float, pos: np.ndarray, fix: CameraFix, rng: np.random.Generator, outlier: float = 0.0
+) -> CameraFix:
+    """The fix a steadily crabbed aircraft gives: its wing yawed by the crab from the
+    perpendicular to its path, so the range is too long by 1 / cos(psi), psi = the path's
+    yaw to the line of sight + the crab; and the image yaw (a fraction `outlier` of them
+    wild, as when the fin detector latches onto something else)."""
+    vel = true_pos(t_s + 1.0, 500.0) - true_pos(t_s, 500.0)
+    geo = heading_correction(pos, vel, np.eye(3) * 1e-6)
+    assert geo is not None
+    psi = geo.yaw_rel_los_rad + CRAB_RAD
+    k = 1.0 / math.cos(psi)
+    yaw_img = psi + float(rng.normal(0.0, math.radians(0.7)))
+    if rng.random() < outlier:
+        yaw_img = float(rng.uniform(-0.6, 0.6))
     return dataclasses.replace(
         fix, pos_cam_m=fix.pos_cam_m * k, cov_cam_m2=fix.cov_cam_m2 * k * k,
         range_m=fix.range_m * k, sigma_range_m=fix.sigma_range_m * k,
-        yaw_img_rad=yaw_rad + float(rng.normal(0.0, math.radians(0.7))),
-        sigma_yaw_img_rad=math.radians(0.7),
+        yaw_img_rad=yaw_img, sigma_yaw_img_rad=math.radians(0.7),
     )  # fmt: skip
 
 
-def test_image_yaw_removes_the_crab_error() -> None:
+def _range_errors(outlier: float, use_img: bool) -> list[float]:
     rng = np.random.default_rng(4)
-    yaw = math.radians(20.0)
-    seq = [(t, p, _crabbed(f, yaw, rng)) for t, p, f in fixes(450, r0_m=500.0, seed=9)]
-    errs: dict[bool, list[float]] = {True: [], False: []}
-    for use_img in (True, False):
-        filt = ApproachFilter()
-        track = None
-        for t, p, f in seq:
-            fx = f if use_img else dataclasses.replace(f, yaw_img_rad=None)
-            track = filt.advance(track, fx, t)
-            if t > 5.0:
-                assert track is not None and track.status == TrackStatus.CONFIRMED
-                errs[use_img].append(float(np.linalg.norm(track.x[:3]) - np.linalg.norm(p)))
-    rmse_img = math.sqrt(float(np.mean(np.square(errs[True]))))
-    rmse_none = math.sqrt(float(np.mean(np.square(errs[False]))))
+    seq = [(t, p, _crabbed(t, p, f, rng, outlier)) for t, p, f in fixes(450, r0_m=500.0, seed=9)]
+    filt = ApproachFilter()
+    track = None
+    errs = []
+    for t, p, f in seq:
+        fx = f if use_img else dataclasses.replace(f, yaw_img_rad=None)
+        track = filt.advance(track, fx, t)
+        if t > 5.0:
+            assert track is not None and track.status == TrackStatus.CONFIRMED
+            errs.append(float(np.linalg.norm(track.x[:3]) - np.linalg.norm(p)))
+    return errs
+
+
+def _rmse(errs: list[float]) -> float:
+    return math.sqrt(float(np.mean(np.square(errs))))
+
+
+def test_image_yaw_removes_the_crab_error() -> None:
+    rmse_none = _rmse(_range_errors(0.0, use_img=False))
     assert rmse_none > 5.0  # 1 / cos(20 deg) - 1 = 6 % of ~300 m
-    assert rmse_img < 0.1 * rmse_none
+    assert _rmse(_range_errors(0.0, use_img=True)) < 0.1 * rmse_none
+
+
+def test_wild_image_yaws_do_not_move_the_crab() -> None:
+    # A third of the image yaws anywhere within +-35 deg: the median of the recent ones
+    # still holds the crab.
+    rmse_none = _rmse(_range_errors(0.0, use_img=False))
+    assert _rmse(_range_errors(0.33, use_img=True)) < 0.1 * rmse_none
+
+
+def test_crab_carries_over_a_restart_and_its_sigma_is_reported() -> None:
+    rng = np.random.default_rng(5)
+    seq = [(t, p, _crabbed(t, p, f, rng)) for t, p, f in fixes(200, r0_m=500.0, seed=3)]
+    filt = ApproachFilter(max_rejects=2)
+    track = None
+    for t, _p, f in seq[:150]:
+        track = filt.advance(track, f, t)
+    assert isinstance(track, FilterTrack) and track.crab_sigma_rad is not None
+    assert math.degrees(track.crab_rad) == pytest.approx(20.0, abs=1.5)
+    assert 0.0 < track.heading_sigma_frac < 0.05
+    assert track.yaw_rel_los_rad is not None
+    yaw_before = track.yaw_rel_los_rad
+    # Fixes 30 % off: rejected twice, the track restarts on them with the crab it had.
+    t0, _p0, f0 = seq[150]
+    for j in range(2):
+        t = t0 + j / 30.0
+        bad = dataclasses.replace(f0, t_s=t, pos_cam_m=f0.pos_cam_m * (1.3 + 0.01 * j))
+        track = filt.advance(track, bad, t)
+    assert isinstance(track, FilterTrack) and track.status == TrackStatus.TENTATIVE
+    # Taken to fly along the line of sight, its crab now the whole yaw, applied at once.
+    assert track.yaw_rel_los_rad == pytest.approx(yaw_before, abs=math.radians(2.0))
+    assert track.crab_applied_rad == pytest.approx(yaw_before, abs=math.radians(2.0))
