@@ -123,7 +123,8 @@ class ChainConfig:
     it that the measured span holds beyond the mid-chord tips when the aircraft is yawed, and
     its 1-sigma (the span model of service.tracking.heading: the leading-edge corner of one
     tip shows 0.5-0.75 of its half chord, the trailing-edge corner of the other between
-    nothing and 0.9, with the lighting; measured on the simulator's aircraft, see
+    nothing and 0.9, with the lighting; 0.6 was measured on the simulator's 10 and 20 deg
+    crabs, 0.1-0.4 on its small negative yaws with the sun on the other side, see
     docs/core.md); line_span_px: below this span (predicted, or the mask's
     while searching) the wing is measured as a thin line through the fuselage
     (service.vision.line_tips) instead of from the mask's end points; span_floor_px /
@@ -187,7 +188,7 @@ class ChainConfig:
     edge_margin_px: float = 3.0
     fin_arm_m: float | None = None
     tip_chord_m: float = 0.0
-    tip_chord_seen: float = 0.5
+    tip_chord_seen: float = 0.6
     tip_chord_seen_sigma: float = 0.2
     line_span_px: float = 28.0
     span_floor_px: float = 0.7

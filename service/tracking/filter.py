@@ -358,13 +358,14 @@ class ApproachFilter:
         geo_c = heading_correction(fix.pos_cam_m, vel, vel_cov, up_cam=up, crab_rad=self.crab_rad)
         geo = None if geo_c is None else geo_c.yaw_rel_los_rad
         obs, crab, crab_sig = self._crab(ft, fix, geo, from_track, t_s)
-        offset, sig = 0.0, self.crab_sigma_rad
+        offset, sig, ignored = 0.0, self.crab_sigma_rad, 0.0
         if crab_sig is not None:
+            sig = math.hypot(crab_sig, self.crab_sigma_rad)
             if abs(crab) > self.crab_deadband_rad:
-                offset, sig = crab, math.hypot(crab_sig, self.crab_sigma_rad)
+                offset = crab
             else:
-                # Not applied: the crab the image saw is then an error allowance.
-                sig = math.hypot(crab, crab_sig, self.crab_sigma_rad)
+                # Not applied: the crab the image saw is then an error allowance (one-sided).
+                ignored = crab
         corr = heading_correction(
             fix.pos_cam_m, vel, vel_cov, up_cam=up, crab_rad=self.crab_rad,
             crab_sigma_rad=sig, yaw_offset_rad=offset, chord_ratio=fix.chord_ratio,
@@ -376,7 +377,9 @@ class ApproachFilter:
                                "geo_yaw_rad": geo}  # fmt: skip
         if corr is None or not corr.factor > 0.0:
             return fix, None, 1.0, new
-        new["heading_sigma_frac"] = corr.sigma_factor / corr.factor
+        psi = corr.yaw_rel_los_rad
+        miss = span_factor(psi + ignored, fix.chord_ratio) - corr.factor
+        new["heading_sigma_frac"] = math.hypot(corr.sigma_factor, miss) / corr.factor
         new["crab_applied_rad"] = offset
         return compensate_fix(fix, corr, add_sigma=False), corr.yaw_rel_los_rad, corr.factor, new
 

@@ -25,8 +25,8 @@ without crab the wing is horizontal and perpendicular to the velocity, d = norma
 psi = asin(d . u); in a crab (wind from the side turns the body, not the path) the track
 cannot see it and the image must (yaw_from_fin: the fin stands off the tips' midpoint).
 
-Uncertainty: sigma_g^2 = (g'(psi) sigma_psi)^2 + (g''(psi) sigma_psi^2 / 2)^2
-+ (|sin psi| sigma_k)^2 with g' = -sin psi + k sgn(psi) cos psi. The yaw and c_seen errors are
+Uncertainty: sigma_g^2 = (the RMS of g(psi +- sigma_psi) - g(psi))^2 + (|sin psi| sigma_k)^2
+(span_factor_sigma; g is flat at tan psi = k and kinked at 0). The yaw and c_seen errors are
 systematic over seconds (a bias of the fin cue, the lighting of a tip), so the filter does
 not average them away: the chain reports sigma_g as a range floor (service.pipeline).
 
@@ -73,15 +73,16 @@ def span_factor(psi_rad: float, chord_ratio: float = 0.0) -> float:
 def span_factor_sigma(
     psi_rad: float, sigma_psi_rad: float, chord_ratio: float = 0.0, sigma_ratio: float = 0.0
 ) -> float:
-    """1-sigma of g(psi) for a yaw error sigma_psi_rad and a chord ratio error sigma_ratio
-    (first order, plus the second-order term that dominates near psi = 0)."""
-    s, c = math.sin(psi_rad), math.cos(psi_rad)
-    sgn = 1.0 if psi_rad >= 0.0 else -1.0
-    slope = -s + chord_ratio * sgn * c
-    curve = -c - chord_ratio * abs(s)
-    first = abs(slope) * sigma_psi_rad
-    second = 0.5 * abs(curve) * sigma_psi_rad**2
-    return math.sqrt(first**2 + second**2 + (abs(s) * sigma_ratio) ** 2)
+    """1-sigma of g(psi) for a yaw error sigma_psi_rad and a chord ratio error sigma_ratio.
+
+    The yaw term is the RMS of g(psi +- sigma_psi) - g(psi), not the first-order slope: with
+    a chord term g is flat where tan(psi) = k and kinked at psi = 0, where a slope would say
+    nothing or too much."""
+    g0 = span_factor(psi_rad, chord_ratio)
+    up = span_factor(psi_rad + sigma_psi_rad, chord_ratio) - g0
+    down = span_factor(psi_rad - sigma_psi_rad, chord_ratio) - g0
+    yaw = math.sqrt(0.5 * (up * up + down * down))
+    return math.hypot(yaw, abs(math.sin(psi_rad)) * sigma_ratio)
 
 
 def _rotate_about(v: FloatArray, axis: FloatArray, angle_rad: float) -> FloatArray:
