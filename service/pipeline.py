@@ -414,9 +414,12 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     sigma_span = math.hypot(meas.sigma_span_px, cfg.span_noise_floor_px)
     yaw = None
     if cfg.fin_arm_m is not None:
+        # The range for the perspective of the fin cue: the span's, unyawed (a few % off
+        # in a crab, which moves the yaw by a few hundredths of a degree).
+        range_m = math.sqrt(state.cam.fx * state.cam.fy) * cfg.wingspan_m / max(meas.span_px, 1.0)
         yaw = yaw_from_fin(
             diff, (x0, y0), meas.tips_uv, sigma, cfg.wingspan_m, cfg.fin_arm_m,
-            tip_chord_seen_m=cfg.tip_chord_seen_m,
+            tip_chord_seen_m=cfg.tip_chord_seen_m, range_m=range_m,
         )  # fmt: skip
     return target, replace(meas, sigma_span_px=sigma_span), noise, yaw
 

@@ -203,6 +203,7 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
     k_sigma: float = 4.0,
     tip_chord_seen_m: float = 0.0,
     contrast_frac: float = FIN_CONTRAST_FRAC,
+    range_m: float | None = None,
 ) -> ImageYaw | None:
     """psi from where the fin stands between the wing tips (issue 4's image cue to a crab).
 
@@ -213,7 +214,11 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
 
         tan(psi) = q b / (fin_arm - |q| c_seen)
 
-    (measured along the wing line in the image, so bank largely cancels). The fin is the
+    (measured along the wing line in the image, so bank largely cancels); with range_m (the
+    distance to the tips' midpoint) the perspective is solved exactly instead
+    (fin_offset_ratio): the fin top stands fin_arm farther than the tips and the near tip
+    looks longer, which makes the formula above read 0.4-0.8 deg low at 150-300 m in a
+    17 deg crab. The fin is the
     narrow peak of the silhouette's height profile above the wing line (pixels of |diff|
     above k sigma and above contrast_frac of the wing's own contrast, the 90th percentile of
     |diff| along the wing line: faint residue of clouds drifting behind the aircraft is
@@ -277,7 +282,8 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
     offset = float(np.mean(top)) - 0.3 * span + 0.5
     sigma_off = math.hypot(0.5, float(np.std(top)) / math.sqrt(n))
     q = offset / span
-    lever = fin_arm_m - abs(q) * max(tip_chord_seen_m, 0.0)
+    c_seen = max(tip_chord_seen_m, 0.0)
+    lever = fin_arm_m - abs(q) * c_seen
     if not lever > 0.5 * fin_arm_m:
         return None
     tan_psi = q * wingspan_m / lever
@@ -285,7 +291,48 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
         return None
     psi = math.atan(tan_psi)
     sigma = (sigma_off / span) * (wingspan_m / lever) * math.cos(psi) ** 2
+    if range_m is not None and math.isfinite(range_m) and range_m > 4.0 * wingspan_m:
+        exact = _solve_fin_yaw(q, range_m, wingspan_m, fin_arm_m, c_seen)
+        if exact is None:
+            return None
+        psi = exact
     return ImageYaw(psi, sigma, offset, n)
+
+
+def fin_offset_ratio(
+    psi_rad: float, range_m: float, wingspan_m: float, fin_arm_m: float, chord_seen_m: float
+) -> float:
+    """q(psi): the fin top's offset from the measured tips' midpoint over the measured span,
+    by exact pinhole projection of an aircraft at range_m on the optical axis, yawed by psi
+    (+ = the image-right tip nearer): its outer tip corners c_seen / 2 along the chord beyond
+    the mid-chord tips, the fin top fin_arm behind them. Odd in psi."""
+    a = abs(psi_rad)
+    s, c = math.sin(a), math.cos(a)
+    hb, hc = 0.5 * wingspan_m, 0.5 * chord_seen_m
+    u_r = (hb * c + hc * s) / (range_m - hb * s + hc * c)
+    u_l = -(hb * c + hc * s) / (range_m + hb * s - hc * c)
+    u_f = fin_arm_m * s / (range_m + fin_arm_m * c)
+    q = (u_f - 0.5 * (u_r + u_l)) / (u_r - u_l)
+    return q if psi_rad >= 0.0 else -q
+
+
+def _solve_fin_yaw(
+    q: float, range_m: float, wingspan_m: float, fin_arm_m: float, chord_seen_m: float
+) -> float | None:
+    """psi with fin_offset_ratio(psi) = q (bisection on [0, 1.2] rad; q is monotonic there
+    for an aircraft a few spans away), or None when q is out of reach."""
+    lo, hi = 0.0, 1.2
+    target = abs(q)
+    if not fin_offset_ratio(hi, range_m, wingspan_m, fin_arm_m, chord_seen_m) > target:
+        return None
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if fin_offset_ratio(mid, range_m, wingspan_m, fin_arm_m, chord_seen_m) < target:
+            lo = mid
+        else:
+            hi = mid
+    psi = 0.5 * (lo + hi)
+    return psi if q >= 0.0 else -psi
 
 
 def _fin_threshold(  # noqa: PLR0917 - the patch and the wing line's frame
