@@ -10,7 +10,12 @@ import numpy as np
 import pytest
 
 from service.tracking.filter import ApproachFilter, FilterTrack
-from service.tracking.heading import heading_correction, yaw_from_fin
+from service.tracking.heading import (
+    _solve_fin_yaw,
+    fin_offset_ratio,
+    heading_correction,
+    yaw_from_fin,
+)
 from service.tracking.output import CameraFix, TrackStatus
 
 from ._approach import fixes, true_pos
@@ -200,3 +205,20 @@ def test_crab_carries_over_a_restart_and_its_sigma_is_reported() -> None:
     # Taken to fly along the line of sight, its crab now the whole yaw, applied at once.
     assert track.yaw_rel_los_rad == pytest.approx(yaw_before, abs=math.radians(2.0))
     assert track.crab_applied_rad == pytest.approx(yaw_before, abs=math.radians(2.0))
+
+
+@pytest.mark.parametrize("yaw_deg", [-18.0, -4.0, 6.0, 17.0, 25.0])
+@pytest.mark.parametrize("range_m", [100.0, 250.0, 600.0])
+def test_exact_fin_perspective_round_trips_and_tends_to_the_formula(
+    yaw_deg: float, range_m: float
+) -> None:
+    yaw, c = math.radians(yaw_deg), 0.54
+    q = fin_offset_ratio(yaw, range_m, B_M, ARM_M, c)
+    got = _solve_fin_yaw(q, range_m, B_M, ARM_M, c)
+    assert got is not None and got == pytest.approx(yaw, abs=1e-6)
+    assert fin_offset_ratio(-yaw, range_m, B_M, ARM_M, c) == pytest.approx(-q)
+    far = fin_offset_ratio(yaw, 1e7, B_M, ARM_M, c)
+    s, co = math.sin(yaw), math.cos(yaw)
+    assert far == pytest.approx(ARM_M * s / (B_M * co + c * abs(s)), rel=1e-5)
+    # Nearer, the fin (behind the tips) shows less offset: the formula would read low.
+    assert abs(q) < abs(far)
