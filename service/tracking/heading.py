@@ -52,6 +52,12 @@ UP_CAM = np.array([0.0, -1.0, 0.0])
 # (cloud residue drifting behind the aircraft is a few grey levels, the aircraft tens; a
 # fin lit from the side showed ~20 % of the wing's contrast on the simulator's approach).
 FIN_CONTRAST_FRAC = 0.12
+# yaw_from_fin reads nothing below this span (pixels): the fin's offset moves by span * arm /
+# b * 0.017 px per degree (0.3 px at 40 px), and on the simulator's approach beyond 800 m
+# (span < 40 px) fewer than 60 % of its readings were within 5 deg. Nor beyond
+# FIN_MAX_YAW_RAD: no aircraft lands crabbed by more than ~35 deg.
+FIN_MIN_SPAN_PX = 40.0
+FIN_MAX_YAW_RAD = 0.6
 
 
 @dataclass(frozen=True, slots=True)
@@ -236,8 +242,8 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
         return None
     vec = tips[1] - tips[0]
     span = float(np.linalg.norm(vec))
-    if not span >= 12.0:
-        return None  # a fin of a few pixels at most: nothing to see
+    if not span >= FIN_MIN_SPAN_PX:
+        return None  # a fin of a few pixels: its offset moves 0.3 px per degree at 40 px
     e = vec / span
     up = np.array([e[1], -e[0]])
     if up[1] > 0:
@@ -296,6 +302,8 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
         if exact is None:
             return None
         psi = exact
+    if not abs(psi) <= FIN_MAX_YAW_RAD:
+        return None
     return ImageYaw(psi, sigma, offset, n)
 
 
