@@ -186,8 +186,8 @@ class ApproachFilter:
     allowance; nis_alpha: weight of the newest NIS in its running average; crab_window_s /
     crab_min_obs: the image crab is the median of the image crabs of the last crab_window_s,
     used from crab_min_obs of them; crab_bias_sigma_rad: systematic error of the fin cue
-    allowed for (measured -0.7 to +0.9 deg on the simulator's 10 and 20 deg crabs within
-    300 m); crab_deadband_rad: an image-estimated crab smaller than this is not applied
+    allowed for (measured -0.4 to +0.3 deg on the simulator's 10 and 20 deg crabs within
+    300 m, up to 0.8 deg in crab 0); crab_deadband_rad: an image-estimated crab smaller than this is not applied
     (then it counts, with its 1-sigma, as an allowance).
     """
 
