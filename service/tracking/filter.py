@@ -187,8 +187,8 @@ class ApproachFilter:
     crab_min_obs: the image crab is the median of the image crabs of the last crab_window_s,
     used from crab_min_obs of them; crab_bias_sigma_rad: systematic error of the fin cue
     allowed for (measured -0.4 to +0.3 deg on the simulator's 10 and 20 deg crabs within
-    300 m, up to 0.8 deg in crab 0); crab_deadband_rad: an image-estimated crab smaller than this is not applied
-    (then it counts, with its 1-sigma, as an allowance).
+    300 m, up to 0.8 deg in crab 0); crab_deadband_rad: an image-estimated crab smaller than
+    this is not applied (then it counts, with its 1-sigma, as an allowance).
     """
 
     q_along_m2ps3: float = 0.05
@@ -358,6 +358,10 @@ class ApproachFilter:
         geo_c = heading_correction(fix.pos_cam_m, vel, vel_cov, up_cam=up, crab_rad=self.crab_rad)
         geo = None if geo_c is None else geo_c.yaw_rel_los_rad
         obs, crab, crab_sig = self._crab(ft, fix, geo, from_track, t_s)
+        if from_track and float(vel @ fix.pos_cam_m) > 0.0:
+            # Flying away (a departure): the fin stands in front of the tips, not behind
+            # them, and the cue of yaw_from_fin does not hold. No image crab.
+            obs, crab, crab_sig = (), 0.0, None
         offset, sig, ignored = 0.0, self.crab_sigma_rad, 0.0
         if crab_sig is not None:
             sig = math.hypot(crab_sig, self.crab_sigma_rad)
