@@ -125,7 +125,9 @@ class ChainConfig:
     tip shows 0.5-0.75 of its half chord, the trailing-edge corner of the other between
     nothing and 0.9, with the lighting; 0.6 was measured on the simulator's 10 and 20 deg
     crabs, 0.1-0.4 on its small negative yaws with the sun on the other side, see
-    docs/core.md); line_span_px: below this span (predicted, or the mask's
+    docs/core.md); tip_corner_blur_px: the image blur of a thin tip corner, pixels (a corner
+    much smaller does not show: the span model's w; the simulator's PSF sigma is 0.7 px);
+    line_span_px: below this span (predicted, or the mask's
     while searching) the wing is measured as a thin line through the fuselage
     (service.vision.line_tips) instead of from the mask's end points; span_floor_px /
     line_span_floor_px: 1-sigma span error that does not average out over frames, of the mask
@@ -190,6 +192,7 @@ class ChainConfig:
     tip_chord_m: float = 0.0
     tip_chord_seen: float = 0.6
     tip_chord_seen_sigma: float = 0.2
+    tip_corner_blur_px: float = 0.5
     line_span_px: float = 28.0
     span_floor_px: float = 0.7
     line_span_floor_px: float = 1.2
@@ -205,6 +208,8 @@ class ChainConfig:
             raise ValueError(f"wingspan_m must be a positive number, got {self.wingspan_m}")
         if not (math.isfinite(self.tip_chord_m) and 0.0 <= self.tip_chord_m < self.wingspan_m):
             raise ValueError(f"tip_chord_m must be in [0, wingspan_m), got {self.tip_chord_m}")
+        if not (math.isfinite(self.tip_corner_blur_px) and self.tip_corner_blur_px >= 0.0):
+            raise ValueError(f"tip_corner_blur_px must be >= 0, got {self.tip_corner_blur_px}")
         for name in ("tip_chord_seen", "tip_chord_seen_sigma"):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):
@@ -548,11 +553,12 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     fix: CameraFix | None = None
     if meas is not None:
         fix = fix_from_measurement(state.cam, meas, cfg.wingspan_m, t_s)
-    if fix is not None and cfg.tip_chord_m > 0.0:
+    if fix is not None and meas is not None and cfg.tip_chord_m > 0.0:
         fix = replace(
             fix,
             chord_ratio=cfg.tip_chord_seen_m / cfg.wingspan_m,
             sigma_chord_ratio=cfg.tip_chord_seen_sigma * cfg.tip_chord_m / cfg.wingspan_m,
+            chord_blur_ratio=cfg.tip_corner_blur_px / max(meas.span_px, 1.0),
         )
     if fix is not None and yaw is not None:
         fix = replace(fix, yaw_img_rad=yaw.yaw_rel_los_rad, sigma_yaw_img_rad=yaw.sigma_rad)

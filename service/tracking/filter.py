@@ -373,7 +373,7 @@ class ApproachFilter:
         corr = heading_correction(
             fix.pos_cam_m, vel, vel_cov, up_cam=up, crab_rad=self.crab_rad,
             crab_sigma_rad=sig, yaw_offset_rad=offset, chord_ratio=fix.chord_ratio,
-            chord_ratio_sigma=fix.sigma_chord_ratio,
+            chord_ratio_sigma=fix.sigma_chord_ratio, blur_ratio=fix.chord_blur_ratio,
         )  # fmt: skip
         new: dict[str, Any] = {"crab_obs": obs, "crab_rad": crab, "crab_sigma_rad": crab_sig,
                                "geo_from_track": from_track, "heading_sigma_frac": 0.0,
@@ -382,7 +382,7 @@ class ApproachFilter:
         if corr is None or not corr.factor > 0.0:
             return fix, None, 1.0, new
         psi = corr.yaw_rel_los_rad
-        miss = span_factor(psi + ignored, fix.chord_ratio) - corr.factor
+        miss = span_factor(psi + ignored, fix.chord_ratio, fix.chord_blur_ratio) - corr.factor
         new["heading_sigma_frac"] = math.hypot(corr.sigma_factor, miss) / corr.factor
         new["crab_applied_rad"] = offset
         return compensate_fix(fix, corr, add_sigma=False), corr.yaw_rel_los_rad, corr.factor, new
@@ -399,8 +399,8 @@ class ApproachFilter:
         old = ft.crab_applied_rad
         if yaw is None or new_crab == old or not (math.isfinite(old) and math.isfinite(yaw)):
             return 1.0
-        g_new = span_factor(yaw, fix.chord_ratio)
-        g_old = span_factor(yaw - new_crab + old, fix.chord_ratio)
+        g_new = span_factor(yaw, fix.chord_ratio, fix.chord_blur_ratio)
+        g_old = span_factor(yaw - new_crab + old, fix.chord_ratio, fix.chord_blur_ratio)
         if not (g_new > 0.0 and g_old > 0.0):
             return 1.0
         return g_new / g_old

@@ -18,11 +18,15 @@ on its lighting (measured on the simulator's light aircraft, tip chord 0.9 m: th
 edge corner shows 0.5-0.75 of its half chord, the trailing edge corner between nothing and
 0.9 of it as the sun moves round; see docs/core.md). The range correction is
 
-    R = g(psi) R_meas,    g(psi) = cos psi + k |sin psi|,    k = c_seen / b
+    R = g(psi) R_meas,    g(psi) = cos psi + k w |sin psi|,    k = c_seen / b
 
-(k = 0 is paper B's cos psi). Where the wing points comes from the track: in straight flight
-without crab the wing is horizontal and perpendicular to the velocity, d = normalise(v x up),
-psi = asin(d . u); in a crab (wind from the side turns the body, not the path) the track
+(k = 0 is paper B's cos psi); w in [0, 1] lets a corner e = k |sin psi| / 2 that is small
+against the blur of a thin edge r0 (tip_corner_blur_px over the span) fade out: near zero
+yaw the corner is a fraction of a pixel and does not show (span_factor).
+
+Where the wing points comes from the track: in straight flight without crab the wing is
+horizontal and perpendicular to the velocity, d = normalise(v x up), psi = asin(d . u); in a
+crab (wind from the side turns the body, not the path) the track
 cannot see it and the image must (yaw_from_fin: the fin stands off the tips' midpoint).
 
 Uncertainty: sigma_g^2 = (the RMS of g(psi +- sigma_psi) - g(psi))^2 + (|sin psi| sigma_k)^2
@@ -70,25 +74,44 @@ class HeadingCorrection:
     sigma_factor: float
 
 
-def span_factor(psi_rad: float, chord_ratio: float = 0.0) -> float:
-    """g(psi) = cos(psi) + k |sin(psi)|: the measured span over the span of a wing that
-    faces the camera, k = c_seen / b (the span model of the module docstring)."""
-    return math.cos(psi_rad) + chord_ratio * abs(math.sin(psi_rad))
+def span_factor(psi_rad: float, chord_ratio: float = 0.0, blur_ratio: float = 0.0) -> float:
+    """g(psi) = cos(psi) + k w |sin(psi)|: the measured span over the span of a wing that
+    faces the camera, k = c_seen / b (the span model of the module docstring).
+
+    w = x^2 / (x^2 + 1), x = (e / r0)^2, with e = k |sin psi| / 2 the corner each tip adds
+    and r0 = blur_ratio (the image blur of a thin corner, over the span): a corner much
+    smaller than the blur does not reach the detection threshold (w -> 0), one a few times
+    larger shows in full; steep, because a thin corner also loses contrast as it shrinks."""
+    s = abs(math.sin(psi_rad))
+    w = 1.0
+    if blur_ratio > 0.0:
+        x = (0.5 * chord_ratio * s / blur_ratio) ** 2
+        w = x * x / (x * x + 1.0)
+    return math.cos(psi_rad) + chord_ratio * w * s
 
 
 def span_factor_sigma(
-    psi_rad: float, sigma_psi_rad: float, chord_ratio: float = 0.0, sigma_ratio: float = 0.0
+    psi_rad: float,
+    sigma_psi_rad: float,
+    chord_ratio: float = 0.0,
+    sigma_ratio: float = 0.0,
+    blur_ratio: float = 0.0,
 ) -> float:
     """1-sigma of g(psi) for a yaw error sigma_psi_rad and a chord ratio error sigma_ratio.
 
     The yaw term is the RMS of g(psi +- sigma_psi) - g(psi), not the first-order slope: with
     a chord term g is flat where tan(psi) = k and kinked at psi = 0, where a slope would say
     nothing or too much."""
-    g0 = span_factor(psi_rad, chord_ratio)
-    up = span_factor(psi_rad + sigma_psi_rad, chord_ratio) - g0
-    down = span_factor(psi_rad - sigma_psi_rad, chord_ratio) - g0
+    g0 = span_factor(psi_rad, chord_ratio, blur_ratio)
+    up = span_factor(psi_rad + sigma_psi_rad, chord_ratio, blur_ratio) - g0
+    down = span_factor(psi_rad - sigma_psi_rad, chord_ratio, blur_ratio) - g0
     yaw = math.sqrt(0.5 * (up * up + down * down))
-    return math.hypot(yaw, abs(math.sin(psi_rad)) * sigma_ratio)
+    if chord_ratio > 0.0:
+        # The chord ratio's error scales the chord term (w varies little with k for it).
+        chord = (span_factor(psi_rad, chord_ratio, blur_ratio) - math.cos(psi_rad)) / chord_ratio
+    else:
+        chord = abs(math.sin(psi_rad))
+    return math.hypot(yaw, chord * sigma_ratio)
 
 
 def _rotate_about(v: FloatArray, axis: FloatArray, angle_rad: float) -> FloatArray:
@@ -129,6 +152,7 @@ def heading_correction(
     yaw_offset_rad: float = 0.0,
     chord_ratio: float = 0.0,
     chord_ratio_sigma: float = 0.0,
+    blur_ratio: float = 0.0,
 ) -> HeadingCorrection | None:
     """The range factor g(psi) (see the module docstring) or None if the track's velocity
     cannot tell where the wing points (too slow, non-finite). yaw_offset_rad is added to psi
@@ -152,13 +176,14 @@ def heading_correction(
     psi = math.asin(float(np.clip(d @ u, -1.0, 1.0))) + yaw_offset_rad
     k = chord_ratio if math.isfinite(chord_ratio) and chord_ratio > 0.0 else 0.0
     sk = chord_ratio_sigma if math.isfinite(chord_ratio_sigma) and chord_ratio_sigma > 0 else 0.0
-    factor = max(span_factor(psi, k), 0.0)
+    r0 = blur_ratio if math.isfinite(blur_ratio) and blur_ratio > 0.0 else 0.0
+    factor = max(span_factor(psi, k, r0), 0.0)
     # Direction of the velocity: its cross-velocity spread over the speed (radians).
     vhat = vel / speed
     cross_var = float(np.trace(cov) - vhat @ cov @ vhat)
     sigma_psi = math.sqrt(max(cross_var, 0.0) / 2.0) / speed
     sigma_psi = math.hypot(sigma_psi, crab_sigma_rad)
-    return HeadingCorrection(factor, psi, span_factor_sigma(psi, sigma_psi, k, sk))
+    return HeadingCorrection(factor, psi, span_factor_sigma(psi, sigma_psi, k, sk, r0))
 
 
 def compensate_fix(fix: CameraFix, corr: HeadingCorrection, *, add_sigma: bool = True) -> CameraFix:

@@ -60,6 +60,8 @@ class CameraFix:
     # (service.tracking.heading; 0 = the tips are the mid-chord points, paper B's cos psi).
     chord_ratio: float = 0.0
     sigma_chord_ratio: float = 0.0
+    # The blur of a thin tip corner over the span (pixels / span_px; 0 = none).
+    chord_blur_ratio: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
