@@ -249,8 +249,9 @@ class ApproachFilter:
                 ft.rejected_in_row + 1 >= self.max_rejects
             ):
                 # The same aircraft (its fixes stopped fitting the track): its crab, a
-                # property of the wind, carries over to the new track.
-                return self.start(fix, t_s, prior=ft)
+                # property of the wind, carries over to the new track, if the old one had
+                # seen it on an approach (with a known velocity).
+                return self.start(fix, t_s, prior=ft if ft.geo_from_track else None)
         return self._miss(ft, x, p, t_s, rejected=fix is not None)
 
     # -- pieces -----------------------------------------------------------------------------
@@ -262,7 +263,7 @@ class ApproachFilter:
         p = np.zeros((6, 6))
         p[:3, :3] = fix.cov_cam_m2 * self.meas_sigma_scale**2
         p[3:, 3:] = np.eye(3) * self.init_vel_sigma_mps**2
-        bare = FilterTrack(x, p, t_s, TrackStatus.TENTATIVE, 1, 0, t_s, 0)
+        bare = FilterTrack(x, p, t_s, TrackStatus.TENTATIVE, 1, 0, t_s, 0, started_t_s=t_s)
         if prior is not None:
             bare = replace(
                 bare, crab_obs=prior.crab_obs, geo_from_track=prior.geo_from_track,
@@ -363,9 +364,13 @@ class ApproachFilter:
             # them, and the cue of yaw_from_fin does not hold. No image crab.
             obs, crab, crab_sig = (), 0.0, None
         offset, sig, ignored = 0.0, self.crab_sigma_rad, 0.0
+        # A new track does not yet know that the aircraft approaches (the fin cue's premise):
+        # its image crab waits for the velocity, unless it carries one over from the track
+        # it replaced.
+        trusted = from_track or any(o[0] < ft.started_t_s for o in obs)
         if crab_sig is not None:
             sig = math.hypot(crab_sig, self.crab_sigma_rad)
-            if abs(crab) > self.crab_deadband_rad:
+            if abs(crab) > self.crab_deadband_rad and trusted:
                 offset = crab
             else:
                 # Not applied: the crab the image saw is then an error allowance (one-sided).
