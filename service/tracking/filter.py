@@ -66,7 +66,8 @@ class FilterTrack(TrackState):
     1-sigma), rad; crab_rad / crab_sigma_rad: their robust estimate (median) and its
     1-sigma, None = not measured; crab_applied_rad: the crab last applied to a fix (0 =
     none); geo_from_track: whether the velocity-implied yaw geo_yaw_rad came
-    from the track's velocity (else the line of sight was assumed).
+    from the track's velocity (else the line of sight was assumed), since
+    from_track_since_s.
     """
 
     streak: int = 0
@@ -84,6 +85,7 @@ class FilterTrack(TrackState):
     crab_sigma_rad: float | None = None
     geo_from_track: bool = False
     geo_yaw_rad: float | None = None
+    from_track_since_s: float | None = None
 
 
 # The track's velocity defines the wing's direction once it is this fast and this certain.
@@ -185,10 +187,14 @@ class ApproachFilter:
     heading: apply the heading correction; crab_rad / crab_sigma_rad: assumed crab and its
     allowance; nis_alpha: weight of the newest NIS in its running average; crab_window_s /
     crab_min_obs: the image crab is the median of the image crabs of the last crab_window_s,
-    used from crab_min_obs of them; crab_bias_sigma_rad: systematic error of the fin cue
-    allowed for (measured -0.4 to +0.3 deg on the simulator's 10 and 20 deg crabs within
-    300 m, up to 0.8 deg in crab 0); crab_deadband_rad: an image-estimated crab smaller than
-    this is not applied (then it counts, with its 1-sigma, as an allowance).
+    used from crab_min_obs of them, and applied only once crab_min_trusted_obs of them were
+    taken with the velocity known (or carried over from a track that knew it: near zero yaw
+    the fin cue reads a few degrees off and a re-basing of the line-of-sight readings onto
+    the velocity can push that past the deadband for a moment); crab_bias_sigma_rad:
+    systematic error of the fin cue allowed for (measured -0.4 to +0.3 deg on the
+    simulator's 10 and 20 deg crabs within 300 m, up to 0.8 deg in crab 0);
+    crab_deadband_rad: an image-estimated crab smaller than this is not applied (then it
+    counts, with its 1-sigma, as an allowance).
     """
 
     q_along_m2ps3: float = 0.05
@@ -208,6 +214,7 @@ class ApproachFilter:
     nis_alpha: float = 0.05
     crab_window_s: float = 1.5
     crab_min_obs: int = 5
+    crab_min_trusted_obs: int = 30
     crab_bias_sigma_rad: float = 0.017
     crab_deadband_rad: float = 0.1
     up_cam: tuple[float, float, float] = (float(UP_CAM[0]), float(UP_CAM[1]), float(UP_CAM[2]))
@@ -341,7 +348,8 @@ class ApproachFilter:
         keep = {"crab_obs": ft.crab_obs, "crab_rad": ft.crab_rad,
                 "crab_sigma_rad": ft.crab_sigma_rad, "geo_from_track": ft.geo_from_track,
                 "heading_sigma_frac": ft.heading_sigma_frac,
-                "crab_applied_rad": ft.crab_applied_rad, "geo_yaw_rad": ft.geo_yaw_rad}  # fmt: skip
+                "crab_applied_rad": ft.crab_applied_rad, "geo_yaw_rad": ft.geo_yaw_rad,
+                "from_track_since_s": ft.from_track_since_s}  # fmt: skip
         if not self.heading:
             return fix, None, 1.0, keep
         up = np.asarray(self.up_cam)
@@ -367,7 +375,11 @@ class ApproachFilter:
         # A new track does not yet know that the aircraft approaches (the fin cue's premise):
         # its image crab waits for the velocity, unless it carries one over from the track
         # it replaced.
-        trusted = from_track or any(o[0] < ft.started_t_s for o in obs)
+        since = (ft.from_track_since_s if ft.geo_from_track else t_s) if from_track else None
+        n_trusted = sum(
+            1 for o in obs if o[0] < ft.started_t_s or (since is not None and o[0] >= since)
+        )
+        trusted = n_trusted >= self.crab_min_trusted_obs
         if crab_sig is not None:
             sig = math.hypot(crab_sig, self.crab_sigma_rad)
             if abs(crab) > self.crab_deadband_rad and trusted:
@@ -383,7 +395,7 @@ class ApproachFilter:
         new: dict[str, Any] = {"crab_obs": obs, "crab_rad": crab, "crab_sigma_rad": crab_sig,
                                "geo_from_track": from_track, "heading_sigma_frac": 0.0,
                                "crab_applied_rad": ft.crab_applied_rad,
-                               "geo_yaw_rad": geo}  # fmt: skip
+                               "geo_yaw_rad": geo, "from_track_since_s": since}  # fmt: skip
         if corr is None or not corr.factor > 0.0:
             return fix, None, 1.0, new
         psi = corr.yaw_rel_los_rad
@@ -485,6 +497,7 @@ class ApproachFilter:
             crab_obs=ft.crab_obs,
             crab_rad=ft.crab_rad, crab_sigma_rad=ft.crab_sigma_rad,
             geo_from_track=ft.geo_from_track, geo_yaw_rad=ft.geo_yaw_rad,
+            from_track_since_s=ft.from_track_since_s,
         )  # fmt: skip
 
 
