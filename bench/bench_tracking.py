@@ -112,15 +112,21 @@ def _fix_arrays(fixes: list[CameraFix | None], ts: list[float]) -> dict[str, np.
     return {"t_s": np.asarray(ts), "pos": pos, "cov": cov, "rs": rs}
 
 
-def _chain(run: Path, filt: TrackStage, icfg: integrity.IntegrityConfig) -> list[Any]:
+def _chain(
+    run: Path, filt: TrackStage, icfg: integrity.IntegrityConfig, heading: str = "aircraft"
+) -> list[Any]:
     cam = load_camera(run / "camera.yaml")
     wingspan = json.loads((run / "scenario.json").read_text(encoding="utf-8"))["scenario"][
         "wingspan_m"
     ]
     scale = float(wingspan) / 8.5
+    # heading "aircraft": the aircraft's fin arm and tip chord are configured (image yaw,
+    # span model with the tip chord); "paper": neither (paper B's cos psi from the track).
+    known = heading == "aircraft"
     cfg = ChainConfig(wingspan_m=float(wingspan), tracker=filt, integrity=icfg,
                       bearing_floor_px=icfg.bearing_floor_rad * cam.fx,
-                      fin_arm_m=FIN_ARM_M * scale, tip_chord_m=TIP_CHORD_M * scale)  # fmt: skip
+                      fin_arm_m=FIN_ARM_M * scale if known else None,
+                      tip_chord_m=TIP_CHORD_M * scale if known else 0.0)  # fmt: skip
     state = initial_state(cam, cfg)
     outs: list[tuple[TrackOutput, TrackState | None]] = []
     fixes: list[CameraFix | None] = []
@@ -381,6 +387,11 @@ def main(argv: list[str] | None = None) -> int:
         help="give the filter the scenario's crab angle (as a wind sensor would: crab = "
         "asin(crosswind / airspeed)); without it the filter assumes no crab",
     )  # fmt: skip
+    ap.add_argument(
+        "--heading", choices=("aircraft", "paper"), default="aircraft",
+        help="chain: aircraft = the aircraft's fin arm and tip chord configured (image yaw, "
+        "span model with the tip chord); paper = neither (cos psi from the track alone)",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
@@ -402,7 +413,8 @@ def main(argv: list[str] | None = None) -> int:
             if args.replay and (run / "fixes.npz").is_file():
                 outs = _replay(run, filt, icfg)
             else:
-                outs = _chain(run, CvTracker() if args.stage == "cv" else filt, icfg)
+                stage = CvTracker() if args.stage == "cv" else filt
+                outs = _chain(run, stage, icfg, args.heading)
             _write_csv(run / "track_filter.csv", outs)
             truth = _truth_csv(run)
         fps = len(outs) / max(time.perf_counter() - t0, 1e-9)
@@ -412,7 +424,8 @@ def main(argv: list[str] | None = None) -> int:
     crab_txt = ", crab angle given (wind sensor)" if args.crab_known else ", crab unknown"
     if args.image_yaw:
         crab_txt += ", image yaw from the fin (ideal background)"
-    print(f"vision: {args.vision}{tip}{crab_txt}, stage {args.stage}")
+    head_txt = f", heading model {args.heading}" if args.vision == "chain" else ""
+    print(f"vision: {args.vision}{tip}{crab_txt}{head_txt}, stage {args.stage}")
     print(report(runs, args.vision))
     return 0
 
