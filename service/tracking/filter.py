@@ -33,8 +33,10 @@ fly along the line of sight) plus the crab the image shows: the median of the la
 crab_window_s of (image yaw - velocity-implied yaw), so a fin cue that is off now and then
 does not move it, applied only beyond crab_deadband_rad (near zero yaw the fin stands behind
 the fuselage and its cue is biased by a few degrees; g is flat there). The factor's 1-sigma
-(yaw, crab estimate, bias allowance, tip chord) is kept as heading_sigma_frac for the
-reported range floor, not added to the fixes: it does not average out over frames.
+(yaw, crab estimate, bias allowance, tip chord) is added to each fix's range sigma, and
+kept as heading_sigma_frac for the reported range floor (it does not average out over
+frames). Without it in the fixes (session 3, measured) the departure's < 300 m range RMSE
+went 0.16 -> 7.2 m with one wild valid row, and the approach's 300-800 m 1.11 -> 1.34 %.
 """
 
 from __future__ import annotations
@@ -402,7 +404,7 @@ class ApproachFilter:
         miss = span_factor(psi + ignored, fix.chord_ratio, fix.chord_blur_ratio) - corr.factor
         new["heading_sigma_frac"] = math.hypot(corr.sigma_factor, miss) / corr.factor
         new["crab_applied_rad"] = offset
-        return compensate_fix(fix, corr, add_sigma=False), corr.yaw_rel_los_rad, corr.factor, new
+        return compensate_fix(fix, corr), corr.yaw_rel_los_rad, corr.factor, new
 
     def _rescale(
         self, ft: FilterTrack, fix: CameraFix, yaw: float | None, new_crab: float
