@@ -69,7 +69,9 @@ class FilterTrack(TrackState):
     1-sigma, None = not measured; crab_applied_rad: the crab last applied to a fix (0 =
     none); geo_from_track: whether the velocity-implied yaw geo_yaw_rad came
     from the track's velocity (else the line of sight was assumed), since
-    from_track_since_s.
+    from_track_since_s; crab_carried_rad / crab_carried_sigma_rad: the crab the track this
+    one replaced had applied (0 = none), kept applied until this track's own image crab is
+    trusted or disagrees with it.
     """
 
     streak: int = 0
@@ -88,6 +90,8 @@ class FilterTrack(TrackState):
     geo_from_track: bool = False
     geo_yaw_rad: float | None = None
     from_track_since_s: float | None = None
+    crab_carried_rad: float = 0.0
+    crab_carried_sigma_rad: float = 0.0
 
 
 # The track's velocity defines the wing's direction once it is this fast and this certain.
@@ -196,7 +200,12 @@ class ApproachFilter:
     systematic error of the fin cue allowed for (measured -0.4 to +0.3 deg on the
     simulator's 10 and 20 deg crabs within 300 m, up to 0.8 deg in crab 0);
     crab_deadband_rad: an image-estimated crab smaller than this is not applied (then it
-    counts, with its 1-sigma, as an allowance).
+    counts, with its 1-sigma, as an allowance); restart_vel_sigma_mps: when a track whose
+    velocity was known restarts because its fixes stopped fitting (the same aircraft), the
+    new track starts from its predicted velocity, covariance plus this 1-sigma per axis
+    (the velocity of an aircraft does not change by more in the fraction of a second a
+    restart takes; None = from rest with init_vel_sigma_mps). A new track also keeps the
+    crab its predecessor had applied until its own image crab is trusted (crab_carried_rad).
     """
 
     q_along_m2ps3: float = 0.05
@@ -219,6 +228,7 @@ class ApproachFilter:
     crab_min_trusted_obs: int = 30
     crab_bias_sigma_rad: float = 0.017
     crab_deadband_rad: float = 0.1
+    restart_vel_sigma_mps: float | None = 3.0
     up_cam: tuple[float, float, float] = (float(UP_CAM[0]), float(UP_CAM[1]), float(UP_CAM[2]))
 
     # -- TrackStage -------------------------------------------------------------------------
@@ -259,24 +269,50 @@ class ApproachFilter:
             ):
                 # The same aircraft (its fixes stopped fitting the track): its crab, a
                 # property of the wind, carries over to the new track, if the old one had
-                # seen it on an approach (with a known velocity).
-                return self.start(fix, t_s, prior=ft if ft.geo_from_track else None)
+                # seen it on an approach (with a known velocity), or had itself carried one
+                # over (then only that crab: its readings rest on an assumed velocity).
+                prior = ft if ft.geo_from_track else None
+                if prior is None and ft.crab_carried_rad != 0.0:
+                    prior = replace(ft, crab_obs=(), geo_yaw_rad=None)
+                vel = None
+                if (
+                    self.restart_vel_sigma_mps is not None
+                    and ft.geo_from_track
+                    and ft.status != TrackStatus.TENTATIVE
+                ):
+                    vel = (x[3:].copy(), p[3:, 3:] + np.eye(3) * self.restart_vel_sigma_mps**2)
+                return self.start(fix, t_s, prior=prior, vel_prior=vel)
         return self._miss(ft, x, p, t_s, rejected=fix is not None)
 
     # -- pieces -----------------------------------------------------------------------------
 
-    def start(self, fix: CameraFix, t_s: float, prior: FilterTrack | None = None) -> FilterTrack:
+    def start(
+        self,
+        fix: CameraFix,
+        t_s: float,
+        prior: FilterTrack | None = None,
+        vel_prior: tuple[FloatArray, FloatArray] | None = None,
+    ) -> FilterTrack:
         """A tentative track on one (heading-corrected) fix, at rest with a wide velocity
-        prior; prior: the track it replaces, whose recent image crabs it keeps."""
+        prior; prior: the track it replaces, whose recent image crabs it keeps; vel_prior:
+        (velocity (3,), its covariance (3, 3)) to start from instead of rest."""
         x = np.concatenate([fix.pos_cam_m, np.zeros(3)])
         p = np.zeros((6, 6))
         p[:3, :3] = fix.cov_cam_m2 * self.meas_sigma_scale**2
         p[3:, 3:] = np.eye(3) * self.init_vel_sigma_mps**2
+        if vel_prior is not None:
+            x[3:], p[3:, 3:] = vel_prior
         bare = FilterTrack(x, p, t_s, TrackStatus.TENTATIVE, 1, 0, t_s, 0, started_t_s=t_s)
         if prior is not None:
+            carried, carried_sig = prior.crab_applied_rad, prior.crab_sigma_rad
+            if carried == 0.0:
+                carried, carried_sig = prior.crab_carried_rad, prior.crab_carried_sigma_rad
             bare = replace(
                 bare, crab_obs=prior.crab_obs, geo_from_track=prior.geo_from_track,
-                geo_yaw_rad=prior.geo_yaw_rad,
+                geo_yaw_rad=prior.geo_yaw_rad, crab_applied_rad=carried,
+                crab_carried_rad=carried,
+                crab_carried_sigma_rad=self.crab_bias_sigma_rad if carried_sig is None
+                else carried_sig,
             )  # fmt: skip
         fixc, yaw, factor, extra = self._compensated(bare, x, p, fix, t_s)
         x[:3] = fixc.pos_cam_m
@@ -351,7 +387,9 @@ class ApproachFilter:
                 "crab_sigma_rad": ft.crab_sigma_rad, "geo_from_track": ft.geo_from_track,
                 "heading_sigma_frac": ft.heading_sigma_frac,
                 "crab_applied_rad": ft.crab_applied_rad, "geo_yaw_rad": ft.geo_yaw_rad,
-                "from_track_since_s": ft.from_track_since_s}  # fmt: skip
+                "from_track_since_s": ft.from_track_since_s,
+                "crab_carried_rad": ft.crab_carried_rad,
+                "crab_carried_sigma_rad": ft.crab_carried_sigma_rad}  # fmt: skip
         if not self.heading:
             return fix, None, 1.0, keep
         up = np.asarray(self.up_cam)
@@ -369,7 +407,8 @@ class ApproachFilter:
         geo_c = heading_correction(fix.pos_cam_m, vel, vel_cov, up_cam=up, crab_rad=self.crab_rad)
         geo = None if geo_c is None else geo_c.yaw_rel_los_rad
         obs, crab, crab_sig = self._crab(ft, fix, geo, from_track, t_s)
-        if from_track and float(vel @ fix.pos_cam_m) > 0.0:
+        receding = from_track and float(vel @ fix.pos_cam_m) > 0.0
+        if receding:
             # Flying away (a departure): the fin stands in front of the tips, not behind
             # them, and the cue of yaw_from_fin does not hold. No image crab.
             obs, crab, crab_sig = (), 0.0, None
@@ -382,7 +421,23 @@ class ApproachFilter:
             1 for o in obs if o[0] < ft.started_t_s or (since is not None and o[0] >= since)
         )
         trusted = n_trusted >= self.crab_min_trusted_obs
-        if crab_sig is not None:
+        n_own = sum(1 for o in obs if since is not None and o[0] >= max(since, ft.started_t_s))
+        carried = ft.crab_carried_rad
+        if carried != 0.0 and (
+            n_own >= self.crab_min_trusted_obs
+            or receding
+            or (crab_sig is not None and abs(crab - carried) > self.crab_deadband_rad)
+        ):
+            # The carried crab gives way to this track's own trusted one, to an image that
+            # disagrees with it, or to a velocity that shows no approach.
+            carried = 0.0
+        if carried != 0.0:
+            # The crab the track before this one had established (a property of the wind):
+            # applied until this track's readings are trusted, so a restart does not drop
+            # it for the second it takes the new track to know its velocity.
+            offset = carried
+            sig = math.hypot(ft.crab_carried_sigma_rad, self.crab_sigma_rad)
+        elif crab_sig is not None:
             sig = math.hypot(crab_sig, self.crab_sigma_rad)
             if abs(crab) > self.crab_deadband_rad and trusted:
                 offset = crab
@@ -397,7 +452,9 @@ class ApproachFilter:
         new: dict[str, Any] = {"crab_obs": obs, "crab_rad": crab, "crab_sigma_rad": crab_sig,
                                "geo_from_track": from_track, "heading_sigma_frac": 0.0,
                                "crab_applied_rad": ft.crab_applied_rad,
-                               "geo_yaw_rad": geo, "from_track_since_s": since}  # fmt: skip
+                               "geo_yaw_rad": geo, "from_track_since_s": since,
+                               "crab_carried_rad": carried,
+                               "crab_carried_sigma_rad": ft.crab_carried_sigma_rad}  # fmt: skip
         if corr is None or not corr.factor > 0.0:
             return fix, None, 1.0, new
         psi = corr.yaw_rel_los_rad
@@ -499,7 +556,8 @@ class ApproachFilter:
             crab_obs=ft.crab_obs,
             crab_rad=ft.crab_rad, crab_sigma_rad=ft.crab_sigma_rad,
             geo_from_track=ft.geo_from_track, geo_yaw_rad=ft.geo_yaw_rad,
-            from_track_since_s=ft.from_track_since_s,
+            from_track_since_s=ft.from_track_since_s, crab_carried_rad=ft.crab_carried_rad,
+            crab_carried_sigma_rad=ft.crab_carried_sigma_rad,
         )  # fmt: skip
 
 

@@ -11,6 +11,12 @@ The output is valid only while ALL of these hold:
 - the last gated fix is no older than `max_fix_age_s`;
 - PL <= alert limit AL = alert_limit_m + alert_limit_range_frac * range;
 - the track is not confidently slower than min_speed_mps or faster than max_speed_mps;
+- the track's range rate is known: its 1-sigma is within max_range_rate_sigma_mps. The
+  span measures the range rate (the bearings measure the rest of the velocity well); a
+  young track's range rate comes from its own few fixes, so fixes that are wrong in a
+  smooth way (a span latched onto a ghost of the aircraft in the background and growing by
+  a pixel a frame) make a flight of their own; once it has settled, such fixes no longer
+  fit it and are rejected;
 - (with `flight_evidence`, on in the chain) positive evidence of flight: tracked for at
   least `min_flight_evidence_s`, and speed - flight_evidence_k * sigma >= min_speed_mps,
   sigma the velocity's 1-sigma along its own direction. The velocity state carries range
@@ -65,7 +71,11 @@ class IntegrityConfig:
     (until a track shows it is flying at >= min_speed_mps it is not valid); flight_evidence:
     whether that rule applies (the chain, service.pipeline.ChainConfig, turns it on; off by
     default here only because a bare filter fed from 1500 m cannot show it within the first
-    frames, see the report on issue 4)."""
+    frames, see the report on issue 4); max_range_rate_sigma_mps: the largest 1-sigma of the
+    range rate (the velocity along the line of sight) a valid track may have: a third of
+    an approach speed (bench_tracking's scenarios: valid rows whose velocity sigma was
+    4-10 m/s had 1-6 % mean range error, below 2 m/s 0.2-1 %; the departure's one wild
+    valid row of session 3, 22 % short on a latched span, had 20 m/s)."""
 
     alert_limit_m: float = 10.0
     alert_limit_range_frac: float = 0.1
@@ -80,6 +90,7 @@ class IntegrityConfig:
     flight_evidence: bool = False
     min_flight_evidence_s: float = 0.2
     flight_evidence_k: float = 1.0
+    max_range_rate_sigma_mps: float = 10.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -167,6 +178,8 @@ def _assess(track: TrackState | None, t_s: float, cfg: IntegrityConfig) -> Integ
         reason = "implausible-speed"
     elif cfg.flight_evidence and not _flying(track, t_s, cfg):
         reason = "no-evidence-of-flight"
+    elif not _range_rate_sigma_mps(track) <= cfg.max_range_rate_sigma_mps:
+        reason = "range-rate-unknown"
     elif nis_avg is not None and not float(nis_avg) <= cfg.max_nis_avg:
         reason = "filter-inconsistent"
     elif not all(math.isfinite(v) for v in (sh, sv, sr)):
@@ -191,11 +204,23 @@ def _flying(track: TrackState, t_s: float, cfg: IntegrityConfig) -> bool:
     return speed - cfg.flight_evidence_k * sig >= cfg.min_speed_mps
 
 
+def _range_rate_sigma_mps(track: TrackState) -> float:
+    """1-sigma of the velocity along the line of sight (m/s)."""
+    u = np.asarray(track.x[:3], dtype=np.float64)
+    u = u / float(np.linalg.norm(u))
+    return math.sqrt(max(float(u @ track.p[3:, 3:] @ u), 0.0))
+
+
+def _velocity_sigma_mps(track: TrackState) -> float:
+    """The velocity's largest 1-sigma axis (m/s)."""
+    return math.sqrt(max(float(np.linalg.eigvalsh(track.p[3:, 3:]).max()), 0.0))
+
+
 def _plausible_speed(track: TrackState, cfg: IntegrityConfig) -> bool:
     """False only when the speed is confidently outside [min, max] (3 sigma of the velocity
     covariance's largest axis), so a young track with an unknown velocity is not rejected."""
     speed = float(np.linalg.norm(track.x[3:]))
-    sig = math.sqrt(max(float(np.linalg.eigvalsh(track.p[3:, 3:]).max()), 0.0))
+    sig = _velocity_sigma_mps(track)
     return speed + 3.0 * sig >= cfg.min_speed_mps and speed - 3.0 * sig <= cfg.max_speed_mps
 
 
