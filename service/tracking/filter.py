@@ -107,6 +107,8 @@ MAX_RANGE_M = 1e6
 # Most image crabs kept (2 s at 30 fps); 1.2533: the median's standard error over the mean's.
 MAX_CRAB_OBS = 60
 MEDIAN_EFFICIENCY = 1.2533
+# _compensated's note to _try_update of a re-based carried crab (not a track field).
+REBASE_KEY = "_crab_rebase_rad"
 
 
 def measurement(pos_cam_m: FloatArray) -> FloatArray:
@@ -315,6 +317,7 @@ class ApproachFilter:
                 else carried_sig,
             )  # fmt: skip
         fixc, yaw, factor, extra = self._compensated(bare, x, p, fix, t_s)
+        extra.pop(REBASE_KEY, None)
         x[:3] = fixc.pos_cam_m
         p[:3, :3] = fixc.cov_cam_m2 * self.meas_sigma_scale**2
         status = TrackStatus.CONFIRMED if self.confirm_hits <= 1 else TrackStatus.TENTATIVE
@@ -423,6 +426,17 @@ class ApproachFilter:
         trusted = n_trusted >= self.crab_min_trusted_obs
         n_own = sum(1 for o in obs if since is not None and o[0] >= max(since, ft.started_t_s))
         carried = ft.crab_carried_rad
+        rebase = 0.0
+        if (
+            carried != 0.0
+            and ft.geo_from_track != from_track
+            and geo is not None
+            and ft.geo_yaw_rad is not None
+        ):
+            # Like the stored image crabs: the crab is relative to the velocity-implied yaw,
+            # whose source changed (the yaw itself did not).
+            rebase = ft.geo_yaw_rad - geo
+            carried += rebase
         if carried != 0.0 and (
             n_own >= self.crab_min_trusted_obs
             or receding
@@ -461,6 +475,8 @@ class ApproachFilter:
         miss = span_factor(psi + ignored, fix.chord_ratio, fix.chord_blur_ratio) - corr.factor
         new["heading_sigma_frac"] = math.hypot(corr.sigma_factor, miss) / corr.factor
         new["crab_applied_rad"] = offset
+        if offset == carried and rebase != 0.0:
+            new[REBASE_KEY] = rebase
         return compensate_fix(fix, corr), corr.yaw_rel_los_rad, corr.factor, new
 
     def _rescale(
@@ -486,7 +502,8 @@ class ApproachFilter:
     ) -> FilterTrack | None:
         """The updated track, or None when the fix falls outside the gate."""
         fix, yaw, factor, extra = self._compensated(ft, x, p, raw, t_s)
-        scale = self._rescale(ft, raw, yaw, float(extra["crab_applied_rad"]))
+        rebase = float(extra.pop(REBASE_KEY, 0.0))
+        scale = self._rescale(ft, raw, yaw, float(extra["crab_applied_rad"]) - rebase)
         if scale != 1.0:
             x, p = x * scale, p * scale * scale
         jac_fix = measurement_jacobian(fix.pos_cam_m)
