@@ -69,9 +69,7 @@ class FilterTrack(TrackState):
     1-sigma, None = not measured; crab_applied_rad: the crab last applied to a fix (0 =
     none); geo_from_track: whether the velocity-implied yaw geo_yaw_rad came
     from the track's velocity (else the line of sight was assumed), since
-    from_track_since_s; crab_carried_rad / crab_carried_sigma_rad: the crab the track this
-    one replaced had applied (0 = none), kept applied until this track's own image crab is
-    trusted or disagrees with it.
+    from_track_since_s.
     """
 
     streak: int = 0
@@ -90,8 +88,6 @@ class FilterTrack(TrackState):
     geo_from_track: bool = False
     geo_yaw_rad: float | None = None
     from_track_since_s: float | None = None
-    crab_carried_rad: float = 0.0
-    crab_carried_sigma_rad: float = 0.0
 
 
 # The track's velocity defines the wing's direction once it is this fast and this certain.
@@ -107,8 +103,6 @@ MAX_RANGE_M = 1e6
 # Most image crabs kept (2 s at 30 fps); 1.2533: the median's standard error over the mean's.
 MAX_CRAB_OBS = 60
 MEDIAN_EFFICIENCY = 1.2533
-# _compensated's note to _try_update of a re-based carried crab (not a track field).
-REBASE_KEY = "_crab_rebase_rad"
 
 
 def measurement(pos_cam_m: FloatArray) -> FloatArray:
@@ -202,12 +196,7 @@ class ApproachFilter:
     systematic error of the fin cue allowed for (measured -0.4 to +0.3 deg on the
     simulator's 10 and 20 deg crabs within 300 m, up to 0.8 deg in crab 0);
     crab_deadband_rad: an image-estimated crab smaller than this is not applied (then it
-    counts, with its 1-sigma, as an allowance); restart_vel_sigma_mps: when a track whose
-    velocity was known restarts because its fixes stopped fitting (the same aircraft), the
-    new track starts from its predicted velocity, covariance plus this 1-sigma per axis
-    (the velocity of an aircraft does not change by more in the fraction of a second a
-    restart takes; None = from rest with init_vel_sigma_mps). A new track also keeps the
-    crab its predecessor had applied until its own image crab is trusted (crab_carried_rad).
+    counts, with its 1-sigma, as an allowance).
     """
 
     q_along_m2ps3: float = 0.05
@@ -230,7 +219,6 @@ class ApproachFilter:
     crab_min_trusted_obs: int = 30
     crab_bias_sigma_rad: float = 0.017
     crab_deadband_rad: float = 0.1
-    restart_vel_sigma_mps: float | None = 3.0
     up_cam: tuple[float, float, float] = (float(UP_CAM[0]), float(UP_CAM[1]), float(UP_CAM[2]))
 
     # -- TrackStage -------------------------------------------------------------------------
@@ -271,53 +259,26 @@ class ApproachFilter:
             ):
                 # The same aircraft (its fixes stopped fitting the track): its crab, a
                 # property of the wind, carries over to the new track, if the old one had
-                # seen it on an approach (with a known velocity), or had itself carried one
-                # over (then only that crab: its readings rest on an assumed velocity).
-                prior = ft if ft.geo_from_track else None
-                if prior is None and ft.crab_carried_rad != 0.0:
-                    prior = replace(ft, crab_obs=(), geo_yaw_rad=None)
-                vel = None
-                if (
-                    self.restart_vel_sigma_mps is not None
-                    and ft.geo_from_track
-                    and ft.status != TrackStatus.TENTATIVE
-                ):
-                    vel = (x[3:].copy(), p[3:, 3:] + np.eye(3) * self.restart_vel_sigma_mps**2)
-                return self.start(fix, t_s, prior=prior, vel_prior=vel)
+                # seen it on an approach (with a known velocity).
+                return self.start(fix, t_s, prior=ft if ft.geo_from_track else None)
         return self._miss(ft, x, p, t_s, rejected=fix is not None)
 
     # -- pieces -----------------------------------------------------------------------------
 
-    def start(
-        self,
-        fix: CameraFix,
-        t_s: float,
-        prior: FilterTrack | None = None,
-        vel_prior: tuple[FloatArray, FloatArray] | None = None,
-    ) -> FilterTrack:
+    def start(self, fix: CameraFix, t_s: float, prior: FilterTrack | None = None) -> FilterTrack:
         """A tentative track on one (heading-corrected) fix, at rest with a wide velocity
-        prior; prior: the track it replaces, whose recent image crabs it keeps; vel_prior:
-        (velocity (3,), its covariance (3, 3)) to start from instead of rest."""
+        prior; prior: the track it replaces, whose recent image crabs it keeps."""
         x = np.concatenate([fix.pos_cam_m, np.zeros(3)])
         p = np.zeros((6, 6))
         p[:3, :3] = fix.cov_cam_m2 * self.meas_sigma_scale**2
         p[3:, 3:] = np.eye(3) * self.init_vel_sigma_mps**2
-        if vel_prior is not None:
-            x[3:], p[3:, 3:] = vel_prior
         bare = FilterTrack(x, p, t_s, TrackStatus.TENTATIVE, 1, 0, t_s, 0, started_t_s=t_s)
         if prior is not None:
-            carried, carried_sig = prior.crab_applied_rad, prior.crab_sigma_rad
-            if carried == 0.0:
-                carried, carried_sig = prior.crab_carried_rad, prior.crab_carried_sigma_rad
             bare = replace(
                 bare, crab_obs=prior.crab_obs, geo_from_track=prior.geo_from_track,
-                geo_yaw_rad=prior.geo_yaw_rad, crab_applied_rad=carried,
-                crab_carried_rad=carried,
-                crab_carried_sigma_rad=self.crab_bias_sigma_rad if carried_sig is None
-                else carried_sig,
+                geo_yaw_rad=prior.geo_yaw_rad,
             )  # fmt: skip
         fixc, yaw, factor, extra = self._compensated(bare, x, p, fix, t_s)
-        extra.pop(REBASE_KEY, None)
         x[:3] = fixc.pos_cam_m
         p[:3, :3] = fixc.cov_cam_m2 * self.meas_sigma_scale**2
         status = TrackStatus.CONFIRMED if self.confirm_hits <= 1 else TrackStatus.TENTATIVE
@@ -390,9 +351,7 @@ class ApproachFilter:
                 "crab_sigma_rad": ft.crab_sigma_rad, "geo_from_track": ft.geo_from_track,
                 "heading_sigma_frac": ft.heading_sigma_frac,
                 "crab_applied_rad": ft.crab_applied_rad, "geo_yaw_rad": ft.geo_yaw_rad,
-                "from_track_since_s": ft.from_track_since_s,
-                "crab_carried_rad": ft.crab_carried_rad,
-                "crab_carried_sigma_rad": ft.crab_carried_sigma_rad}  # fmt: skip
+                "from_track_since_s": ft.from_track_since_s}  # fmt: skip
         if not self.heading:
             return fix, None, 1.0, keep
         up = np.asarray(self.up_cam)
@@ -410,8 +369,7 @@ class ApproachFilter:
         geo_c = heading_correction(fix.pos_cam_m, vel, vel_cov, up_cam=up, crab_rad=self.crab_rad)
         geo = None if geo_c is None else geo_c.yaw_rel_los_rad
         obs, crab, crab_sig = self._crab(ft, fix, geo, from_track, t_s)
-        receding = from_track and float(vel @ fix.pos_cam_m) > 0.0
-        if receding:
+        if from_track and float(vel @ fix.pos_cam_m) > 0.0:
             # Flying away (a departure): the fin stands in front of the tips, not behind
             # them, and the cue of yaw_from_fin does not hold. No image crab.
             obs, crab, crab_sig = (), 0.0, None
@@ -424,34 +382,7 @@ class ApproachFilter:
             1 for o in obs if o[0] < ft.started_t_s or (since is not None and o[0] >= since)
         )
         trusted = n_trusted >= self.crab_min_trusted_obs
-        n_own = sum(1 for o in obs if since is not None and o[0] >= max(since, ft.started_t_s))
-        carried = ft.crab_carried_rad
-        rebase = 0.0
-        if (
-            carried != 0.0
-            and ft.geo_from_track != from_track
-            and geo is not None
-            and ft.geo_yaw_rad is not None
-        ):
-            # Like the stored image crabs: the crab is relative to the velocity-implied yaw,
-            # whose source changed (the yaw itself did not).
-            rebase = ft.geo_yaw_rad - geo
-            carried += rebase
-        if carried != 0.0 and (
-            n_own >= self.crab_min_trusted_obs
-            or receding
-            or (crab_sig is not None and abs(crab - carried) > self.crab_deadband_rad)
-        ):
-            # The carried crab gives way to this track's own trusted one, to an image that
-            # disagrees with it, or to a velocity that shows no approach.
-            carried = 0.0
-        if carried != 0.0:
-            # The crab the track before this one had established (a property of the wind):
-            # applied until this track's readings are trusted, so a restart does not drop
-            # it for the second it takes the new track to know its velocity.
-            offset = carried
-            sig = math.hypot(ft.crab_carried_sigma_rad, self.crab_sigma_rad)
-        elif crab_sig is not None:
+        if crab_sig is not None:
             sig = math.hypot(crab_sig, self.crab_sigma_rad)
             if abs(crab) > self.crab_deadband_rad and trusted:
                 offset = crab
@@ -466,17 +397,13 @@ class ApproachFilter:
         new: dict[str, Any] = {"crab_obs": obs, "crab_rad": crab, "crab_sigma_rad": crab_sig,
                                "geo_from_track": from_track, "heading_sigma_frac": 0.0,
                                "crab_applied_rad": ft.crab_applied_rad,
-                               "geo_yaw_rad": geo, "from_track_since_s": since,
-                               "crab_carried_rad": carried,
-                               "crab_carried_sigma_rad": ft.crab_carried_sigma_rad}  # fmt: skip
+                               "geo_yaw_rad": geo, "from_track_since_s": since}  # fmt: skip
         if corr is None or not corr.factor > 0.0:
             return fix, None, 1.0, new
         psi = corr.yaw_rel_los_rad
         miss = span_factor(psi + ignored, fix.chord_ratio, fix.chord_blur_ratio) - corr.factor
         new["heading_sigma_frac"] = math.hypot(corr.sigma_factor, miss) / corr.factor
         new["crab_applied_rad"] = offset
-        if offset == carried and rebase != 0.0:
-            new[REBASE_KEY] = rebase
         return compensate_fix(fix, corr), corr.yaw_rel_los_rad, corr.factor, new
 
     def _rescale(
@@ -502,8 +429,7 @@ class ApproachFilter:
     ) -> FilterTrack | None:
         """The updated track, or None when the fix falls outside the gate."""
         fix, yaw, factor, extra = self._compensated(ft, x, p, raw, t_s)
-        rebase = float(extra.pop(REBASE_KEY, 0.0))
-        scale = self._rescale(ft, raw, yaw, float(extra["crab_applied_rad"]) - rebase)
+        scale = self._rescale(ft, raw, yaw, float(extra["crab_applied_rad"]))
         if scale != 1.0:
             x, p = x * scale, p * scale * scale
         jac_fix = measurement_jacobian(fix.pos_cam_m)
@@ -573,8 +499,7 @@ class ApproachFilter:
             crab_obs=ft.crab_obs,
             crab_rad=ft.crab_rad, crab_sigma_rad=ft.crab_sigma_rad,
             geo_from_track=ft.geo_from_track, geo_yaw_rad=ft.geo_yaw_rad,
-            from_track_since_s=ft.from_track_since_s, crab_carried_rad=ft.crab_carried_rad,
-            crab_carried_sigma_rad=ft.crab_carried_sigma_rad,
+            from_track_since_s=ft.from_track_since_s,
         )  # fmt: skip
 
 

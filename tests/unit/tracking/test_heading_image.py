@@ -222,39 +222,3 @@ def test_exact_fin_perspective_round_trips_and_tends_to_the_formula(
     assert far == pytest.approx(ARM_M * s / (B_M * co + c * abs(s)), rel=1e-5)
     # Nearer, the fin (behind the tips) shows less offset: the formula would read low.
     assert abs(q) < abs(far)
-
-
-def test_a_restarted_track_keeps_the_crab_until_its_image_disagrees() -> None:
-    rng = np.random.default_rng(5)
-    seq = [(t, p, _crabbed(t, p, f, rng)) for t, p, f in fixes(320, r0_m=500.0, seed=3)]
-    filt = ApproachFilter(max_rejects=2)
-    track = None
-    for t, _p, f in seq[:150]:
-        track = filt.advance(track, f, t)
-    assert isinstance(track, FilterTrack)
-    crab = track.crab_applied_rad
-    assert math.degrees(crab) == pytest.approx(20.0, abs=1.5)
-    t0, _p0, f0 = seq[150]
-    for j in range(2):
-        t = t0 + j / 30.0
-        bad = dataclasses.replace(f0, t_s=t, pos_cam_m=f0.pos_cam_m * (1.3 + 0.01 * j))
-        track = filt.advance(track, bad, t)
-    assert isinstance(track, FilterTrack) and track.status == TrackStatus.TENTATIVE
-    # No fin readings for 3 s, twice the crab window: the old readings are gone, the crab
-    # the aircraft flew with is still applied (before, the new track needed a second of
-    # its own readings with a known velocity and flew uncorrected meanwhile).
-    for t, _p, f in seq[152:242]:
-        blind = dataclasses.replace(f, yaw_img_rad=None, sigma_yaw_img_rad=None)
-        track = filt.advance(track, blind, t)
-    assert isinstance(track, FilterTrack) and track.crab_obs == ()
-    assert track.status == TrackStatus.CONFIRMED
-    assert track.crab_carried_rad != 0.0
-    assert abs(track.crab_applied_rad) > math.radians(15.0)
-    # An image that shows no crab (readings equal to the velocity-implied yaw) drops it.
-    for t, _p, f in seq[242:262]:
-        assert track is not None and track.geo_yaw_rad is not None
-        flat = dataclasses.replace(f, yaw_img_rad=track.geo_yaw_rad,
-                                   sigma_yaw_img_rad=math.radians(0.7))  # fmt: skip
-        track = filt.advance(track, flat, t)
-    assert isinstance(track, FilterTrack)
-    assert track.crab_carried_rad == 0.0 and track.crab_applied_rad == 0.0

@@ -1,4 +1,4 @@
-"""A track that restarts on the same aircraft, and what it may stand behind afterwards.
+"""A young track on smoothly wrong fixes, and what it may stand behind (issue 4).
 
 The wild-row case (issue 4, the departure of bench_tracking, session 3): the vision latched
 a span onto a ghost of the aircraft in the background, so the fixes came smoothly wrong
@@ -20,7 +20,7 @@ from service.tracking.filter import ApproachFilter, FilterTrack
 from service.tracking.integrity import IntegrityConfig, assess
 from service.tracking.output import CameraFix, TrackStatus
 
-from ._approach import fixes, make_fix
+from ._approach import make_fix
 
 ICFG = IntegrityConfig(flight_evidence=True)
 # The chain's span sigma at 45 px on the departure's ghost (its fixes' range sigma ~11 m at
@@ -106,41 +106,3 @@ def test_range_rate_sigma_decides(sigma_mps: float, valid: bool) -> None:
 def test_velocity_across_the_line_of_sight_does_not_count() -> None:
     # The bearings measure it; a poorly known bearing rate is not a poorly known range rate.
     assert assess(_track(2.0, cross_sigma_mps=25.0), 2.0, ICFG).valid
-
-
-def _restarted(filt: ApproachFilter) -> tuple[FilterTrack, FilterTrack]:
-    """(the track just before, the track just after) a restart on fixes 30 % off."""
-    seq = fixes(150, r0_m=600.0, seed=2)
-    track = None
-    for t, _p, f in seq[:120]:
-        track = filt.advance(track, f, t)
-    assert isinstance(track, FilterTrack) and track.geo_from_track
-    before: FilterTrack | None = track
-    t0, _p0, f0 = seq[120]
-    for j in range(filt.max_rejects):
-        t = t0 + j / 30.0
-        bad = dataclasses.replace(f0, t_s=t, pos_cam_m=f0.pos_cam_m * (1.3 + 0.01 * j))
-        before = track if isinstance(track, FilterTrack) else None
-        track = filt.advance(track, bad, t)
-    assert isinstance(track, FilterTrack) and isinstance(before, FilterTrack)
-    assert track.status == TrackStatus.TENTATIVE and track.started_t_s > before.started_t_s
-    return before, track
-
-
-def test_a_rejection_restart_keeps_the_velocity() -> None:
-    filt = ApproachFilter()
-    before, after = _restarted(filt)
-    assert filt.restart_vel_sigma_mps is not None
-    dt = after.t_s - before.t_s
-    x_pred, p_pred = filt._predict(before, before.t_s + dt)
-    np.testing.assert_allclose(after.x[3:], x_pred[3:], atol=1e-9)
-    want = p_pred[3:, 3:] + np.eye(3) * filt.restart_vel_sigma_mps**2
-    np.testing.assert_allclose(after.p[3:, 3:], want, atol=1e-9)
-    assert math.sqrt(float(np.trace(after.p[3:, 3:])) / 3.0) < 4.0
-
-
-def test_without_a_velocity_prior_a_restart_starts_at_rest() -> None:
-    filt = ApproachFilter(restart_vel_sigma_mps=None)
-    _before, after = _restarted(filt)
-    np.testing.assert_allclose(after.x[3:], 0.0)
-    np.testing.assert_allclose(np.diag(after.p[3:, 3:]), filt.init_vel_sigma_mps**2)
