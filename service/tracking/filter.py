@@ -431,7 +431,12 @@ class ApproachFilter:
         fix, yaw, factor, extra = self._compensated(ft, x, p, raw, t_s)
         scale = self._rescale(ft, raw, yaw, float(extra["crab_applied_rad"]))
         if scale != 1.0:
+            # The whole track's scale moves by `scale`; how far it should have moved is
+            # known no better than the move itself (the track's scale came from a mix of
+            # fixes and the motion model), so the state carries that as a scale error:
+            # P += (scale - 1)^2 x x' (position and velocity together, fully correlated).
             x, p = x * scale, p * scale * scale
+            p = p + (scale - 1.0) ** 2 * np.outer(x, x)
         jac_fix = measurement_jacobian(fix.pos_cam_m)
         r = jac_fix @ fix.cov_cam_m2 @ jac_fix.T * self.meas_sigma_scale**2
         z = measurement(fix.pos_cam_m)

@@ -222,3 +222,33 @@ def test_exact_fin_perspective_round_trips_and_tends_to_the_formula(
     assert far == pytest.approx(ARM_M * s / (B_M * co + c * abs(s)), rel=1e-5)
     # Nearer, the fin (behind the tips) shows less offset: the formula would read low.
     assert abs(q) < abs(far)
+
+
+def test_applying_the_crab_rescales_the_track_and_carries_the_scale_error() -> None:
+    # When the image crab is first applied, the whole track is re-scaled by g(new) / g(old);
+    # how far it should move is known no better than the move itself, so the range sigma
+    # after that frame covers it (it was ~0.3 % before).
+    rng = np.random.default_rng(6)
+    seq = [(t, p, _crabbed(t, p, f, rng)) for t, p, f in fixes(200, r0_m=500.0, seed=4)]
+    filt = ApproachFilter()
+    track = None
+    for t, _p, f in seq:
+        before = track
+        track = filt.advance(track, f, t)
+        assert isinstance(track, FilterTrack)
+        if isinstance(before, FilterTrack) and before.crab_applied_rad != track.crab_applied_rad:
+            break
+    else:
+        pytest.fail("the crab was never applied")
+    assert before.crab_applied_rad == 0.0 and math.degrees(track.crab_applied_rad) > 15.0
+    x_pred, p_pred = filt._predict(before, track.t_s)
+    r_pred = float(np.linalg.norm(x_pred[:3]))
+    u = x_pred[:3] / r_pred
+    sig_before = math.sqrt(float(u @ p_pred[:3, :3] @ u))
+    sig_after = math.sqrt(float(u @ track.p[:3, :3] @ u))
+    move = abs(float(np.linalg.norm(track.x[:3])) / r_pred - 1.0)
+    assert move > 0.02  # cos(20 deg): the range shrinks by ~5 %
+    assert move * r_pred > 10.0 * sig_before
+    # This frame's fix, not the re-scaled history, then says where the aircraft is.
+    sig_fix = f.sigma_range_m * track.heading_factor
+    assert sig_after > max(0.8 * sig_fix, 2.0 * sig_before)
