@@ -403,7 +403,10 @@ def main(argv: list[str] | None = None) -> int:
         sc = make_scenario(scen, seed=seed, **over)
         crab = -math.radians(sc.crab_deg) if args.crab_known else 0.0
         filt = ApproachFilter(up_cam=_up_cam(sc), crab_rad=crab)
-        icfg = integrity.IntegrityConfig(bearing_floor_rad=BEARING_FLOOR_PX / build_camera(sc).fx)
+        icfg = integrity.IntegrityConfig(
+            bearing_floor_rad=BEARING_FLOOR_PX / build_camera(sc).fx,
+            max_range_rate_sigma_mps=integrity.RANGE_RATE_SIGMA_MPS,
+        )
         t0 = time.perf_counter()
         if args.vision == "oracle":
             outs, truth = _oracle(sc, filt, icfg, args)

@@ -34,6 +34,7 @@ from service.geometry.wingspan_range import fix_from_measurement
 from service.tracking.filter import ApproachFilter
 from service.tracking.heading import ImageYaw, yaw_from_fin
 from service.tracking.integrity import (
+    RANGE_RATE_SIGMA_MPS,
     FrameGuard,
     IntegrityConfig,
     check_frame,
@@ -188,9 +189,12 @@ class ChainConfig:
     max_range_scatter: float = 0.03
     tracker: TrackStage = field(default_factory=ApproachFilter)
     # The chain requires positive evidence of flight: a still cloud feature whose fixes
-    # agree with each other is never valid (issue 4).
+    # agree with each other is never valid (issue 4); and a known range rate: a young track
+    # on smoothly wrong fixes (a span latched onto a ghost) is not.
     integrity: IntegrityConfig = field(
-        default_factory=lambda: IntegrityConfig(flight_evidence=True)
+        default_factory=lambda: IntegrityConfig(
+            flight_evidence=True, max_range_rate_sigma_mps=RANGE_RATE_SIGMA_MPS
+        )
     )
     bearing_floor_px: float = 0.15
     edge_margin_px: float = 3.0

@@ -11,7 +11,8 @@ The output is valid only while ALL of these hold:
 - the last gated fix is no older than `max_fix_age_s`;
 - PL <= alert limit AL = alert_limit_m + alert_limit_range_frac * range;
 - the track is not confidently slower than min_speed_mps or faster than max_speed_mps;
-- the track's range rate is known: its 1-sigma is within max_range_rate_sigma_mps. The
+- (on in the chain) the track's range rate is known: its 1-sigma is within
+  max_range_rate_sigma_mps. The
   span measures the range rate (the bearings measure the rest of the velocity well); a
   young track's range rate comes from its own few fixes, so fixes that are wrong in a
   smooth way (a span latched onto a ghost of the aircraft in the background and growing by
@@ -53,6 +54,10 @@ from service.tracking.tracker import PROTECTION_K, TrackState
 log = logging.getLogger(__name__)
 
 
+# The chain's max_range_rate_sigma_mps (service.pipeline.ChainConfig, bench_tracking).
+RANGE_RATE_SIGMA_MPS = 10.0
+
+
 @dataclass(frozen=True, slots=True)
 class IntegrityConfig:
     """Alert limit AL = alert_limit_m + alert_limit_range_frac * range (metres);
@@ -75,7 +80,10 @@ class IntegrityConfig:
     range rate (the velocity along the line of sight) a valid track may have: a third of
     an approach speed (bench_tracking's scenarios: valid rows whose velocity sigma was
     4-10 m/s had 1-6 % mean range error, below 2 m/s 0.2-1 %; the departure's one wild
-    valid row of session 3, 22 % short on a latched span, had 20 m/s)."""
+    valid row of session 3, 22 % short on a latched span, had 20 m/s). Off (infinite) by
+    default here for the reason flight_evidence is: a bare filter fed from 1500 m takes
+    1.5 s to know its range rate to 10 m/s (span noise 0.4 px); the chain sets
+    RANGE_RATE_SIGMA_MPS."""
 
     alert_limit_m: float = 10.0
     alert_limit_range_frac: float = 0.1
@@ -90,7 +98,7 @@ class IntegrityConfig:
     flight_evidence: bool = False
     min_flight_evidence_s: float = 0.2
     flight_evidence_k: float = 1.0
-    max_range_rate_sigma_mps: float = 10.0
+    max_range_rate_sigma_mps: float = math.inf
 
 
 @dataclass(frozen=True, slots=True)

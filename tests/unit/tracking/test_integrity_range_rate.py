@@ -16,13 +16,14 @@ import math
 import numpy as np
 import pytest
 
+from service.pipeline import ChainConfig
 from service.tracking.filter import ApproachFilter, FilterTrack
-from service.tracking.integrity import IntegrityConfig, assess
+from service.tracking.integrity import RANGE_RATE_SIGMA_MPS, IntegrityConfig, assess
 from service.tracking.output import CameraFix, TrackStatus
 
 from ._approach import make_fix
 
-ICFG = IntegrityConfig(flight_evidence=True)
+ICFG = IntegrityConfig(flight_evidence=True, max_range_rate_sigma_mps=RANGE_RATE_SIGMA_MPS)
 # The chain's span sigma at 45 px on the departure's ghost (its fixes' range sigma ~11 m at
 # 550 m).
 GHOST_SIGMA_SPAN_PX = 1.1
@@ -106,3 +107,9 @@ def test_range_rate_sigma_decides(sigma_mps: float, valid: bool) -> None:
 def test_velocity_across_the_line_of_sight_does_not_count() -> None:
     # The bearings measure it; a poorly known bearing rate is not a poorly known range rate.
     assert assess(_track(2.0, cross_sigma_mps=25.0), 2.0, ICFG).valid
+
+
+def test_the_chain_turns_the_rule_on_a_bare_monitor_does_not() -> None:
+    assert ChainConfig(wingspan_m=8.5).integrity.max_range_rate_sigma_mps == RANGE_RATE_SIGMA_MPS
+    assert IntegrityConfig().max_range_rate_sigma_mps == math.inf
+    assert assess(_track(20.0), 2.0, IntegrityConfig(flight_evidence=True)).valid
