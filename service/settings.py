@@ -227,6 +227,24 @@ class ChainSettings(_Section):
     wingspan_m: Annotated[
         float, Field(gt=0.1, le=100, description="known wingspan of the aircraft, metres")
     ] = 8.5
+    fin_arm_m: Annotated[
+        float | None,
+        Field(
+            gt=0,
+            le=100,
+            description="aircraft model: wing tips to the top of the fin, metres; turns on the "
+            "crab measurement from the fin (null: off, paper B's cos psi only)",
+        ),
+    ] = None
+    tip_chord_m: Annotated[
+        float,
+        Field(
+            ge=0,
+            le=20,
+            description="aircraft model: wing chord at the tips, metres (0: not modelled); must "
+            "be shorter than the wingspan",
+        ),
+    ] = 0.0
     alert_limit_m: Annotated[
         float,
         Field(
@@ -236,6 +254,15 @@ class ChainSettings(_Section):
             "protection level exceeds it, metres",
         ),
     ] = 40.0
+
+    @model_validator(mode="after")
+    def _check_tip_chord(self) -> ChainSettings:
+        if self.tip_chord_m >= self.wingspan_m:
+            raise ValueError(
+                f"tip_chord_m ({self.tip_chord_m}) must be shorter than wingspan_m "
+                f"({self.wingspan_m})"
+            )
+        return self
 
 
 class RecorderSettings(_Section):

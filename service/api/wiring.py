@@ -116,7 +116,11 @@ def open_station(settings: Settings, setup: CameraSetup | None = None) -> Iterat
     """Open the parts; `setup` (from camera_setup) avoids building the camera twice."""
     if setup is None:
         setup = camera_setup(settings)
-    chain = ChainConfig(wingspan_m=setup.wingspan_m)
+    chain = ChainConfig(
+        wingspan_m=setup.wingspan_m,
+        fin_arm_m=settings.chain.fin_arm_m,
+        tip_chord_m=settings.chain.tip_chord_m,
+    )
     with ExitStack() as stack:
         rs = settings.recorder
         recorder = None

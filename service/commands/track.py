@@ -116,6 +116,20 @@ def register(subparsers: Any) -> None:
         help="without a track, search the whole frame only every N-th frame (default 1: every "
         "frame; 3 is ~2x faster on a far approach, but changes when a track starts)",
     )
+    p.add_argument(
+        "--fin-arm-m",
+        default=None,
+        metavar="METRES",
+        help="aircraft model: distance from the wing tips back to the top of the fin; turns on "
+        "the crab (yaw) measurement from the fin (default: off, paper B's cos psi only)",
+    )
+    p.add_argument(
+        "--tip-chord-m",
+        default=None,
+        metavar="METRES",
+        help="aircraft model: wing chord at the tips, which lengthens the seen span when the "
+        "aircraft is yawed (default 0: not modelled)",
+    )
     p.add_argument("--no-progress", action="store_true", help="never show the progress bar")
     p.set_defaults(func=run)
 
@@ -128,6 +142,38 @@ def parse_wingspan(text: str) -> float:
     if not (math.isfinite(value) and value > 0):
         raise InputError(f"--wingspan must be a positive number of metres, got {text!r}")
     return value
+
+
+def parse_aircraft(
+    fin_arm: str | None, tip_chord: str | None, wingspan_m: float
+) -> tuple[float | None, float]:
+    """(fin_arm_m or None, tip_chord_m) from --fin-arm-m / --tip-chord-m; InputError naming
+    the option when a value is not a number in its range."""
+    fin_arm_m = None
+    if fin_arm is not None:
+        fin_arm_m = _number(fin_arm)
+        if not 0.0 < fin_arm_m <= 10.0 * wingspan_m:
+            raise InputError(
+                f"--fin-arm-m must be a positive number of metres (at most 10 wingspans), "
+                f"got {fin_arm!r}"
+            )
+    tip_chord_m = 0.0
+    if tip_chord is not None:
+        tip_chord_m = _number(tip_chord)
+        if not 0.0 <= tip_chord_m < wingspan_m:
+            raise InputError(
+                f"--tip-chord-m must be a number of metres from 0 up to the wingspan "
+                f"({wingspan_m:g}), got {tip_chord!r}"
+            )
+    return fin_arm_m, tip_chord_m
+
+
+def _number(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        return math.nan
+    return value if math.isfinite(value) else math.nan
 
 
 def _fmt(x: float | None, digits: int = 4) -> str:
@@ -180,6 +226,11 @@ def run(args: argparse.Namespace) -> int:
     search_every = int(args.search_every)
     if search_every < 1:
         raise InputError(f"--search-every must be a whole number >= 1, got {search_every}")
+    fin_arm_m, tip_chord_m = parse_aircraft(args.fin_arm_m, args.tip_chord_m, wingspan_m)
+    cfg = ChainConfig(
+        wingspan_m=wingspan_m, search_every=search_every, fin_arm_m=fin_arm_m,
+        tip_chord_m=tip_chord_m,
+    )  # fmt: skip
     cam = load_camera(args.camera)
     out_path = Path(args.out)
     with _open_video(str(args.video), args.fps) as src:
@@ -192,8 +243,7 @@ def run(args: argparse.Namespace) -> int:
         # Decode the next frames while the chain works on this one (two cores).
         with _open_out(out_path) as fh, ReadAheadSource(src) as ahead:
             stats = _track(
-                ahead, cam, ChainConfig(wingspan_m=wingspan_m, search_every=search_every), fh,
-                show=not args.no_progress, smooth=args.smooth,
+                ahead, cam, cfg, fh, show=not args.no_progress, smooth=args.smooth,
             )  # fmt: skip
     _summary(stats, src, out_path)
     return 0

@@ -13,6 +13,7 @@ from pydantic import BaseModel
 
 from calibration.camera_file import CameraIntrinsics, save_opencv_camera
 from calibration.station import save_station
+from service.api.wiring import open_station
 from service.cli import main
 from service.commands.serve import cli_overrides
 from service.errors import ConfigError
@@ -44,6 +45,8 @@ def test_default_config_validates(tmp_path: Path, capsys: pytest.CaptureFixture[
         ("server:\n  colour: red\n", ["unknown field 'server.colour'"]),
         ("camera:\n  read_deadline_s: 0\n", ["camera.read_deadline_s", "0.02"]),
         ("chain:\n  wingspan_m: -3\n", ["chain.wingspan_m", "0.1"]),
+        ("chain:\n  fin_arm_m: -1\n", ["chain.fin_arm_m", "0"]),
+        ("chain:\n  wingspan_m: 8\n  tip_chord_m: 9\n", ["tip_chord_m", "wingspan_m"]),
         ("camera:\n  sim_start_range_m: 5\n", ["camera.sim_start_range_m", "50"]),
         ("recorder:\n  end_after_s: 1e9\n", ["recorder.end_after_s", "600"]),
         ("mavlink:\n  urls: [ftp://x]\n", ["mavlink.urls", "udpout:HOST:PORT"]),
@@ -58,6 +61,8 @@ def test_default_config_validates(tmp_path: Path, capsys: pytest.CaptureFixture[
         "unknown",
         "deadline",
         "wingspan",
+        "fin_arm",
+        "tip_chord",
         "sim_start",
         "end_after",
         "url",
@@ -195,3 +200,17 @@ def test_every_setting_has_a_description_and_numbers_have_bounds() -> None:
             bounds = [m for m in f.metadata if type(m).__name__ in ("Ge", "Gt", "Le", "Lt")]
             assert len(bounds) >= 2, f"{name} needs lower and upper bounds"
     assert Settings.model_config.get("extra") == "forbid"
+
+
+def test_aircraft_model_reaches_the_station_chain(tmp_path: Path) -> None:
+    # chain.fin_arm_m / chain.tip_chord_m configure the live chain's heading model (the sim
+    # camera here; recorder off so nothing is written).
+    cfg = _write(
+        tmp_path, "chain:\n  fin_arm_m: 3.83\n  tip_chord_m: 0.9\nrecorder:\n  enabled: false\n"
+    )
+    settings = load_settings(cfg)
+    with open_station(settings) as parts:
+        chain = parts.runtime.chain
+    assert chain.fin_arm_m == 3.83 and chain.tip_chord_m == 0.9
+    with open_station(load_settings(_write(tmp_path, "recorder:\n  enabled: false\n"))) as parts:
+        assert parts.runtime.chain.fin_arm_m is None and parts.runtime.chain.tip_chord_m == 0.0

@@ -178,3 +178,27 @@ def test_decimated_search_still_tracks(clip: tuple[Path, Path], tmp_path: Path) 
     assert sum(r["valid"] == "1" for r in rows) >= N // 2
     bad = _run(*args, "--search-every", "0")
     assert bad.returncode == 2 and "--search-every" in bad.stderr
+
+
+def test_aircraft_model_options(clip: tuple[Path, Path], tmp_path: Path) -> None:
+    # --fin-arm-m / --tip-chord-m turn on the heading model that knows the aircraft (fin
+    # yaw, tip chord in the span); the run still tracks, and a value out of range is a
+    # one-line error naming the option.
+    video, cam = clip
+    out = tmp_path / "track.csv"
+    args = (str(video), "--camera", str(cam), "--wingspan", "8.5", "--out", str(out))
+    res = _run(*args, "--fin-arm-m", "3.83", "--tip-chord-m", "0.9")
+    assert res.returncode == 0, res.stderr
+    rows = _rows(out)
+    assert len(rows) == N
+    assert sum(r["valid"] == "1" for r in rows) >= N // 2
+    for opt, value, needle in (
+        ("--fin-arm-m", "-1", "--fin-arm-m must be a positive number"),
+        ("--fin-arm-m", "long", "--fin-arm-m must be a positive number"),
+        ("--tip-chord-m", "9", "--tip-chord-m must be a number of metres from 0 up to"),
+        ("--tip-chord-m", "nan", "--tip-chord-m must be a number of metres from 0 up to"),
+    ):
+        bad = _run(*args, opt, value)
+        assert bad.returncode == 2, (opt, value)
+        lines = [ln for ln in bad.stderr.strip().splitlines() if ln.startswith("runway-tracker")]
+        assert len(lines) == 1 and needle in lines[0], bad.stderr
