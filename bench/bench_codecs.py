@@ -7,9 +7,10 @@ Renders the simulator's approach once, frame by frame, to lossless PNG (WORK/png
 scenario's truth.csv and camera.yaml), then encodes those same frames:
 
 - lossless: the PNG folder itself (`track --fps`);
-- mp4v: OpenCV's VideoWriter, as `runway-tracker simulate` writes every scenario;
-- mjpeg: OpenCV's VideoWriter, MJPG in AVI (OpenCV's default JPEG quality);
-- h264-NM / h265-NM: the ffmpeg command-line tool with libx264 / libx265 at N Mbit/s
+- any `runway-tracker simulate --codec` (service/sim/encode.py, the same encoder code):
+  mp4v: OpenCV's VideoWriter, the simulator's default; mjpeg: OpenCV's VideoWriter, MJPG in
+  AVI (OpenCV's default JPEG quality); ffv1: lossless FFV1 in AVI through ffmpeg;
+  h264-NM / h265-NM: the ffmpeg command-line tool with libx264 / libx265 at N Mbit/s
   (constant bit rate, a 2 s GOP, as an IP camera streams; one encoder thread, since threaded
   rate control made the files, and the figures, differ from run to run); when ffmpeg or the
   encoder is missing the row says so instead of a figure.
@@ -38,6 +39,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from calibration.camera_file import save_opencv_camera  # noqa: E402
+from service.errors import InputError  # noqa: E402
+from service.sim.encode import VideoSpec, VideoWriter, video_spec  # noqa: E402
 from service.sim.output import TRUTH_COLUMNS, truth_row  # noqa: E402
 from service.sim.render import Renderer  # noqa: E402
 from service.sim.scenario import make_scenario  # noqa: E402
@@ -74,60 +77,39 @@ def render_lossless(work: Path, seed: int, start_m: float, end_m: float) -> tupl
     return ren.n_frames, sc.fps
 
 
-def _opencv_encode(png: Path, out: Path, fourcc: str, fps: float) -> str | None:
+def _encode_pngs(png: Path, out: Path, spec: VideoSpec, fps: float) -> str | None:
+    """The PNG frames through service.sim.encode (what `simulate --codec` writes)."""
     frames = sorted(png.glob("*.png"))
-    images = (cv2.imread(str(f)) for f in frames)
     first = cv2.imread(str(frames[0]))
     if first is None:
         return f"cannot read {frames[0]}"
     h, w = first.shape[:2]
-    writer = cv2.VideoWriter(str(out), cv2.VideoWriter.fourcc(*fourcc), fps, (w, h))
-    if not writer.isOpened():
-        return f"OpenCV cannot write {fourcc}"
     try:
-        for img in images:
-            if img is None:
-                return "a PNG frame could not be read"
-            writer.write(img)
-    finally:
-        writer.release()
-    return None
-
-
-def _ffmpeg_encode(png: Path, out: Path, encoder: str, mbps: float, fps: float) -> str | None:
-    exe = shutil.which("ffmpeg")
-    if exe is None:
-        return "ffmpeg not found on PATH"
-    rate = f"{mbps:g}M"
-    cmd = [
-        exe, "-hide_banner", "-loglevel", "error", "-y", "-framerate", f"{fps:g}",
-        "-i", str(png / "%05d.png"), "-c:v", encoder, "-preset", "veryfast",
-        "-b:v", rate, "-maxrate", rate, "-bufsize", f"{2 * mbps:g}M",
-        "-g", str(round(2 * fps)), "-pix_fmt", "yuv420p", "-threads", "1", str(out),
-    ]  # fmt: skip
-    if encoder == "libx265":
-        cmd[-1:-1] = ["-x265-params", "log-level=error:pools=none:frame-threads=1"]
-    res = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if res.returncode != 0:
-        return f"ffmpeg {encoder} failed: {res.stderr.strip().splitlines()[-1:] or res.returncode}"
+        with VideoWriter(out, spec, fps, (w, h)) as vw:
+            for f in frames:
+                img = cv2.imread(str(f))
+                if img is None:
+                    return f"cannot read {f}"
+                vw.write(img)
+    except InputError as exc:
+        return str(exc)
     return None
 
 
 def encode(work: Path, codec: str, fps: float) -> tuple[Path | None, str | None]:
-    """(input for `track`, None) or (None, why not)."""
+    """(input for `track`, None) or (None, why not). codec: lossless, or a `simulate --codec`
+    name with an optional bit rate, e.g. mp4v, mjpeg, ffv1, h264-4M, h265-2M."""
     png = work / "png"
     if codec == "lossless":
         return png, None
-    if codec == "mp4v":
-        out = work / "mp4v.mp4"
-        return out, _opencv_encode(png, out, "mp4v", fps)
-    if codec == "mjpeg":
-        out = work / "mjpeg.avi"
-        return out, _opencv_encode(png, out, "MJPG", fps)
-    name, rate = codec.split("-")
-    encoder = {"h264": "libx264", "h265": "libx265"}[name]
-    out = work / f"{codec}.mp4"
-    return out, _ffmpeg_encode(png, out, encoder, float(rate.rstrip("M")), fps)
+    name, _, rate = codec.partition("-")
+    try:
+        spec = video_spec(name, float(rate.rstrip("M")) if rate else None)
+    except (InputError, ValueError) as exc:
+        return None, str(exc)
+    out = work / f"{codec}{Path(spec.file_name).suffix}"
+    why = _encode_pngs(png, out, spec, fps)
+    return (None, why) if why else (out, None)
 
 
 def _cli(*args: str) -> None:

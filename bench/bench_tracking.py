@@ -1,6 +1,7 @@
 """Issue 4's table: the approach filter + integrity monitor against paper B, by band.
 
     .venv/bin/python bench/bench_tracking.py [--work DIR] [--only approach,crab20] [--replay]
+        [--codec mp4v|mjpeg|h264|h265|ffv1 [--bitrate-mbps X]]
 
 Renders each scenario once into WORK/<name> (kept between runs; a different scenario
 definition re-renders), runs the whole chain (service.pipeline) with `ApproachFilter` as the
@@ -11,6 +12,9 @@ of issue 4 with paper B's figure beside each.
 --replay re-runs only the filter on the fixes the chain measured last time (saved in
 WORK/<name>/fixes.npz): seconds instead of minutes, for tuning; the gated search then does
 not react to the new filter, so the final figures must come from a full run.
+
+--codec / --bitrate-mbps: the renders' video codec (`runway-tracker simulate --codec`,
+default mp4v); another codec or rate re-renders, so keep one WORK per codec.
 """
 
 from __future__ import annotations
@@ -39,7 +43,8 @@ from service.commands.track import COLUMNS, row_for  # noqa: E402
 from service.evaluation.tables import Matched, all_bands  # noqa: E402
 from service.geometry.wingspan_range import fix_from_measurement  # noqa: E402
 from service.pipeline import ChainConfig, initial_state, step  # noqa: E402
-from service.sim.output import simulate_to_dir  # noqa: E402
+from service.sim.encode import CODECS, VideoSpec, video_spec  # noqa: E402
+from service.sim.output import simulate_to_dir, video_path  # noqa: E402
 from service.sim.render import Renderer  # noqa: E402
 from service.sim.scenario import Scenario, make_scenario  # noqa: E402
 from service.sim.site import build_camera, build_station  # noqa: E402
@@ -83,7 +88,7 @@ class Run:
     extra: dict[str, float] = field(default_factory=dict)
 
 
-def _render(work: Path, name: str, max_frames: int | None) -> Path:
+def _render(work: Path, name: str, max_frames: int | None, video: VideoSpec) -> Path:
     scen, seed, over = SCENARIOS[name]
     sc = make_scenario(scen, seed=seed, **over)
     run = work / name
@@ -92,10 +97,14 @@ def _render(work: Path, name: str, max_frames: int | None) -> Path:
         old = json.loads(meta.read_text(encoding="utf-8"))
         want = json.loads(json.dumps(sc.to_dict()))
         frames_ok = max_frames is None or old.get("frames") == min(max_frames, sc.n_frames)
-        if old.get("scenario") == want and frames_ok and (run / "video.mp4").is_file():
+        # runs written before the codec was recorded are mp4v
+        codec = old.get("video", {"codec": "mp4v", "bitrate_mbps": None})
+        codec_ok = (codec.get("codec"), codec.get("bitrate_mbps")) == (
+            video.codec, video.bitrate_mbps)  # fmt: skip
+        if old.get("scenario") == want and frames_ok and codec_ok and video_path(run).is_file():
             return run
-    print(f"rendering {name} ...", file=sys.stderr)
-    simulate_to_dir(sc, run, max_frames=max_frames)
+    print(f"rendering {name} ({video.codec}) ...", file=sys.stderr)
+    simulate_to_dir(sc, run, max_frames=max_frames, video=video)
     return run
 
 
@@ -121,7 +130,7 @@ def _chain(run: Path, filt: TrackStage, icfg: integrity.IntegrityConfig) -> list
     outs: list[tuple[TrackOutput, TrackState | None]] = []
     fixes: list[CameraFix | None] = []
     ts: list[float] = []
-    with VideoFileSource(str(run / "video.mp4")) as src:
+    with VideoFileSource(str(video_path(run))) as src:
         while (frame := src.read()) is not None:
             state, out = step(state, frame)  # the chain applies the integrity monitor
             outs.append((out, state.track))
@@ -377,7 +386,10 @@ def main(argv: list[str] | None = None) -> int:
         help="give the filter the scenario's crab angle (as a wind sensor would: crab = "
         "asin(crosswind / airspeed)); without it the filter assumes no crab",
     )  # fmt: skip
+    ap.add_argument("--codec", choices=CODECS, default="mp4v", help="video codec of the renders")
+    ap.add_argument("--bitrate-mbps", type=float, default=None, help="h264/h265 bit rate")
     args = ap.parse_args(argv)
+    video = video_spec(args.codec, args.bitrate_mbps)
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     runs: dict[str, Run] = {}
@@ -393,7 +405,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.vision == "oracle":
             outs, truth = _oracle(sc, filt, icfg, args)
         else:
-            run = _render(work, name, args.frames)
+            run = _render(work, name, args.frames, video)
             t0 = time.perf_counter()
             if args.replay and (run / "fixes.npz").is_file():
                 outs = _replay(run, filt, icfg)

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from service.errors import InputError
+from service.sim.encode import CODECS, DEFAULT_BITRATE_MBPS, FILE_NAMES, video_spec
 from service.sim.output import simulate_to_dir
 from service.sim.scenario import SCENARIO_NAMES, make_scenario
 
@@ -16,8 +17,9 @@ def register(subparsers: Any) -> None:
         "simulate",
         help="render a simulated approach/departure video with truth, camera and GPS files",
         description=(
-            "Render a scenario to DIR: video.mp4, camera.yaml, station.yaml, truth.csv, "
-            f"scenario.json, gps.csv, flight.tlog. Scenarios: {', '.join(SCENARIO_NAMES)}."
+            "Render a scenario to DIR: video.mp4 (video.avi with --codec mjpeg or ffv1), "
+            "camera.yaml, station.yaml, truth.csv, scenario.json, gps.csv, flight.tlog. "
+            f"Scenarios: {', '.join(SCENARIO_NAMES)}."
         ),
     )
     p.add_argument("scenario", help=f"one of: {', '.join(SCENARIO_NAMES)}")
@@ -48,6 +50,21 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--start-range-m", type=float, default=None, help="range at the start")
     p.add_argument("--end-range-m", type=float, default=None, help="range at the end")
+    files = ", ".join(f"{c} -> {FILE_NAMES[c]}" for c in CODECS)
+    p.add_argument(
+        "--codec",
+        choices=CODECS,
+        default="mp4v",
+        help=f"video codec (default mp4v, OpenCV's writer); h264, h265 and ffv1 (lossless) "
+        f"need the ffmpeg command-line tool. Files: {files}",
+    )
+    rates = ", ".join(f"{c} {r:g}" for c, r in DEFAULT_BITRATE_MBPS.items())
+    p.add_argument(
+        "--bitrate-mbps",
+        type=float,
+        default=None,
+        help=f"constant bit rate of h264/h265 in Mbit/s (default {rates})",
+    )
     p.set_defaults(func=run)
 
 
@@ -72,12 +89,13 @@ def run(args: argparse.Namespace) -> int:
         overrides["colour_bgr"] = args.colour
     if args.frames is not None and args.frames < 1:
         raise InputError(f"--frames must be >= 1, got {args.frames}")
+    spec = video_spec(args.codec, args.bitrate_mbps)
     sc = make_scenario(args.scenario, seed=args.seed, **overrides)
-    summary = simulate_to_dir(sc, args.out, args.frames, progress=True)
+    summary = simulate_to_dir(sc, args.out, args.frames, progress=True, video=spec)
     print(
         f"{sc.name}: {summary.n_frames} frames ({summary.duration_s:.1f} s), range "
         f"{summary.first_range_m:.0f} -> {summary.last_range_m:.0f} m, "
         f"{summary.visible_frames} with the aircraft fully in view, "
-        f"render {summary.render_ms_mean:.1f} ms/frame -> {summary.out_dir}"
+        f"render {summary.render_ms_mean:.1f} ms/frame -> {summary.video_path}"
     )
     return 0
