@@ -63,6 +63,7 @@ from service.vision.foreground import (
 )
 from service.vision.line_tips import fuselage_centre, measure_line_tips
 from service.vision.sky_objects import init_background_objects
+from service.vision.small_stats import line_fit
 from service.vision.target import (
     Candidate,
     Expectation,
@@ -120,7 +121,11 @@ class ChainConfig:
     robust scatter and median of the relative range residuals of its last consistency_fixes
     fixes, and of no fix older than consistency_window_s, stay below max_range_scatter (at least
     min(consistency_fixes // 2, consistency_min_fixes) of them, so a slow frame rate does
-    not make the test unreachable);
+    not make the test unreachable); offset_window_s / offset_min_fixes /
+    max_offset_drift_per_s / max_offset_scatter_px: valid also needs the fuselage's offset
+    between the tips to hold still (`_steady_tips`: drift below max_offset_drift_per_s,
+    fraction of the span per second, and RMS scatter about it below max_offset_scatter_px,
+    over offset_min_fixes offsets of the last offset_window_s);
     tracker: the track stage (ApproachFilter: EKF, heading compensation, track management);
     integrity: the monitor's alert limit and rules (valid only within them);
     bearing_floor_px: direction error that does not average out (mast shake), added across
@@ -191,6 +196,10 @@ class ChainConfig:
     consistency_window_s: float = 2.5
     consistency_min_fixes: int = 7
     max_range_scatter: float = 0.03
+    offset_window_s: float = 1.0
+    offset_min_fixes: int = 8
+    max_offset_drift_per_s: float = 0.04
+    max_offset_scatter_px: float = 2.0
     tracker: TrackStage = field(default_factory=ApproachFilter)
     # The chain requires positive evidence of flight: a still cloud feature whose fixes
     # agree with each other is never valid (issue 4); and a known range rate: a young track
@@ -247,7 +256,8 @@ class ChainState:
     `valid`); guard:
     the frozen-frame detector; last_out: the previous output (repeated, invalid, for a
     frozen frame); recent_fixes: the track's fixes (t_s, x_m, y_m, z_m) of the last
-    motion_window_s (the evidence of motion).
+    motion_window_s (the evidence of motion); tip_offsets: the fuselage's offset between the
+    tips, (t_s, fraction of the span, span_px), of the last offset_window_s (`_steady_tips`).
     """
 
     cam: CameraIntrinsics
@@ -262,6 +272,7 @@ class ChainState:
     guard: FrameGuard = field(default_factory=FrameGuard)
     last_out: TrackOutput | None = None
     recent_fixes: tuple[tuple[float, float, float, float], ...] = ()
+    tip_offsets: tuple[tuple[float, float, float], ...] = ()
 
 
 def initial_state(cam: CameraIntrinsics, cfg: ChainConfig) -> ChainState:
@@ -500,7 +511,8 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
             diff, (x0, y0), meas.tips_uv, sigma, cfg.wingspan_m, cfg.fin_arm_m,
             tip_chord_seen_m=cfg.tip_chord_seen_m, range_m=range_m,
         )  # fmt: skip
-    return target, replace(meas, sigma_span_px=sigma_span), noise, yaw
+    meas = replace(meas, sigma_span_px=sigma_span, fuselage_offset_frac=peak.offset_frac)
+    return target, meas, noise, yaw
 
 
 def _measure_tips(  # noqa: PLR0917 - the stage inputs in chain order
@@ -681,14 +693,60 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     out = apply_integrity(out, new_track, icfg)
     restarted = switch or new_track is not track
     fixes = _recent_fixes(state, new_track, fix, restarted=restarted)
-    out = replace(out, valid=out.valid and consistent and _moving(fixes, cfg))
+    offsets = _recent_offsets(state, t_s, meas)
+    valid = out.valid and consistent and _moving(fixes, cfg) and _steady_tips(offsets, cfg)
+    out = replace(out, valid=valid)
     if new_track is not None and new_track.status == TrackStatus.CONFIRMED:
         unconfirmed_since = None
     new_state = ChainState(
         state.cam, cfg, bg, new_track, t_s, keep, state.frames + 1, unconfirmed_since, scatter,
-        guard, out, fixes,
+        guard, out, fixes, offsets,
     )  # fmt: skip
     return new_state, out
+
+
+def _recent_offsets(
+    state: ChainState, t_s: float, meas: WingspanMeasurement | None
+) -> tuple[tuple[float, float, float], ...]:
+    """(t_s, fuselage offset from the tips' midpoint / span, span_px) of the measurements of
+    the last offset_window_s, newest last. Kept across track restarts: they describe the
+    image."""
+    hist = state.tip_offsets
+    if meas is not None and meas.fuselage_offset_frac is not None:
+        hist = (*hist, (t_s, float(meas.fuselage_offset_frac), float(meas.span_px)))
+    return tuple(h for h in hist if t_s - h[0] <= state.cfg.offset_window_s)
+
+
+def _steady_tips(offsets: tuple[tuple[float, float, float], ...], cfg: ChainConfig) -> bool:
+    """The track stands behind its position only while the fuselage keeps its place between
+    the tips.
+
+    The fuselage is the wing's root: for a rigid aircraft its offset from the tips' midpoint
+    (a fraction of the span) changes only as the yaw does, slowly. A tip latched on something
+    that stays put in the image (a cloud edge, the aircraft's own ghost in the background)
+    while the aircraft moves makes the span grow or shrink from one side only, and the offset
+    drifts at the rate the other tip moves (0.09 of the span per second on a departure at
+    400 m); a tip that jumps between the wing's end and something beside it makes the offset
+    scatter (by several pixels, against ~0.5 px of measurement noise at any span). Valid
+    needs offset_min_fixes offsets over at least half of offset_window_s, half of them in its
+    newer half (after a gap in the measurements the old ones alone do not vouch for a new
+    one), whose least-squares drift is below max_offset_drift_per_s and whose RMS scatter
+    about that line is below max_offset_scatter_px.
+    """
+    if len(offsets) < cfg.offset_min_fixes:
+        return False
+    t = np.asarray([o[0] for o in offsets])
+    if float(t[-1] - t[0]) < 0.5 * cfg.offset_window_s:
+        return False
+    if int(np.sum(t >= t[-1] - 0.5 * cfg.offset_window_s)) < cfg.offset_min_fixes // 2:
+        return False
+    frac = np.asarray([o[1] for o in offsets])
+    drift, at0 = line_fit(t - t[0], frac)
+    if not (math.isfinite(drift) and abs(drift) <= cfg.max_offset_drift_per_s):
+        return False
+    res_px = (frac - (at0 + drift * (t - t[0]))) * np.asarray([o[2] for o in offsets])
+    # RMS, not a robust spread: a few jumps among steady offsets are what it must see.
+    return float(np.sqrt(np.mean(res_px**2))) <= cfg.max_offset_scatter_px
 
 
 def _recent_fixes(

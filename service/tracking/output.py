@@ -28,13 +28,16 @@ class WingspanMeasurement:
 
     tips_uv: (2, 2) float64 distorted pixel coordinates, row 0 the left-most tip.
     span_px: distance between the tips in pixels. quality: 0..1 (1 = clean, sharp, unoccluded).
-    sigma_span_px: 1-sigma uncertainty of span_px.
+    sigma_span_px: 1-sigma uncertainty of span_px. fuselage_offset_frac: where the fuselage
+    stands between the tips, from their midpoint as a fraction of the span (None when not
+    taken; service.vision.target.fuselage_peak).
     """
 
     tips_uv: FloatArray
     span_px: float
     sigma_span_px: float
     quality: float
+    fuselage_offset_frac: float | None = None
 
 
 @dataclass(frozen=True, slots=True)

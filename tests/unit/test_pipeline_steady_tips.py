@@ -1,0 +1,73 @@
+"""The steady-tips rule of `valid` (service.pipeline._steady_tips): a tip latched on
+something that stays put in the image while the aircraft moves makes the fuselage drift
+between the tips; a rigid aircraft's fuselage holds its place."""
+
+import dataclasses
+
+import numpy as np
+
+from calibration.camera_file import CameraIntrinsics
+from service.pipeline import ChainConfig, _recent_offsets, _steady_tips, initial_state
+from service.tracking.output import WingspanMeasurement
+
+CFG = ChainConfig(wingspan_m=8.5)
+FPS = 30.0
+
+
+Offsets = tuple[tuple[float, float, float], ...]
+
+
+def _offsets(
+    rate_per_s: float, noise: float, n: int = 30, seed: int = 0, span_px: float = 15.0
+) -> Offsets:
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / FPS
+    v = 0.01 + rate_per_s * t + rng.normal(0.0, noise, n)
+    return tuple((a, b, span_px) for a, b in zip(t.tolist(), v.tolist(), strict=True))
+
+
+def test_a_still_fuselage_is_steady() -> None:
+    # Per-frame scatter of a far aircraft (0.5 px on a 15 px span) and a slow yaw change on
+    # a near one (0.4 px on 80 px).
+    assert _steady_tips(_offsets(0.0, 0.03), CFG)
+    assert _steady_tips(_offsets(0.01, 0.005, span_px=80.0), CFG)
+
+
+def test_a_latched_tip_is_not() -> None:
+    # The departure at ~400 m on lossless video: the left tip stuck while the right one
+    # moved, the offset went 0.0 -> 0.076 in 24 frames (0.095 of the span per second).
+    assert not _steady_tips(_offsets(0.095, 0.003, span_px=88.0), CFG)
+    assert not _steady_tips(_offsets(-0.06, 0.003, span_px=88.0), CFG)
+
+
+def test_a_jumping_tip_is_not() -> None:
+    # The same departure after a gap: offsets 0.09, -0.06, 0.03, 0.10 on a ~90 px span (the
+    # left tip jumping by 7-14 px): no drift, but a scatter of several pixels.
+    assert not _steady_tips(_offsets(0.0, 0.06, span_px=90.0), CFG)
+
+
+def test_too_few_or_too_short_is_not_steady() -> None:
+    assert not _steady_tips(_offsets(0.0, 0.0, n=CFG.offset_min_fixes - 1), CFG)
+    # Enough offsets but all within a fifth of the window: no drift can be told yet.
+    short = tuple((0.2 * CFG.offset_window_s * i / 20, 0.0, 15.0) for i in range(20))
+    assert not _steady_tips(short, CFG)
+    assert not _steady_tips((), CFG)
+    # A fix after a gap: the window is full of old offsets, but the newer half holds one.
+    gap = (*_offsets(0.0, 0.0, n=15), (0.95 * CFG.offset_window_s, 0.01, 15.0))
+    assert not _steady_tips(gap, CFG)
+
+
+def test_offsets_window_and_what_is_recorded() -> None:
+    state = initial_state(CameraIntrinsics.from_fov(640, 360, 10.0), CFG)
+    meas = WingspanMeasurement(np.zeros((2, 2)), 50.0, 0.5, 0.9, fuselage_offset_frac=0.02)
+    hist: Offsets = ()
+    for k in range(60):
+        state = dataclasses.replace(state, tip_offsets=hist)
+        hist = _recent_offsets(state, k / FPS, meas if k % 2 == 0 else None)
+    # Only measured frames count, and none older than the window.
+    assert all(v == 0.02 and s == 50.0 for _, v, s in hist)
+    assert 59 / FPS - hist[0][0] <= CFG.offset_window_s
+    kept = [k for k in range(0, 60, 2) if (59 - k) / FPS <= CFG.offset_window_s]
+    assert [t for t, _, _ in hist] == [k / FPS for k in kept]
+    no_offset = dataclasses.replace(meas, fuselage_offset_frac=None)
+    assert _recent_offsets(dataclasses.replace(state, tip_offsets=()), 0.0, no_offset) == ()
