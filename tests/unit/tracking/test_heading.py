@@ -75,12 +75,18 @@ def test_wing_direction_is_horizontal_and_perpendicular_to_the_velocity() -> Non
     assert float(np.linalg.norm(d)) == pytest.approx(1.0)
 
 
-def test_compensate_fix_shortens_the_range_and_widens_its_sigma() -> None:
+def _fix_at_400m() -> tuple[CameraFix, float]:
+    """A fix 400 m out with 2 m of range sigma and 5 cm across, and its range."""
     pos = np.array([10.0, -20.0, 400.0])
     r = float(np.linalg.norm(pos))
     u = pos / r
     cov = 2.0**2 * np.outer(u, u) + 0.05**2 * (np.eye(3) - np.outer(u, u))
-    fix = CameraFix(1.0, pos, cov, r, 2.0)
+    return CameraFix(1.0, pos, cov, r, 2.0), r
+
+
+def test_compensate_fix_shortens_the_range_and_widens_its_sigma() -> None:
+    fix, r = _fix_at_400m()
+    pos, u = fix.pos_cam_m, fix.pos_cam_m / r
     out = compensate_fix(fix, HeadingCorrection(0.95, 0.32, 0.01))
     assert out.range_m == pytest.approx(0.95 * r)
     np.testing.assert_allclose(out.pos_cam_m, 0.95 * pos)
@@ -129,11 +135,7 @@ def test_span_factor_sigma_matches_the_spread_of_g_under_yaw_and_chord_errors() 
 
 
 def test_compensate_fix_can_leave_the_sigma_to_the_range_floor() -> None:
-    pos = np.array([10.0, -20.0, 400.0])
-    r = float(np.linalg.norm(pos))
-    u = pos / r
-    cov = 2.0**2 * np.outer(u, u) + 0.05**2 * (np.eye(3) - np.outer(u, u))
-    fix = CameraFix(1.0, pos, cov, r, 2.0)
+    fix, r = _fix_at_400m()
     out = compensate_fix(fix, HeadingCorrection(0.95, 0.32, 0.01), add_sigma=False)
     assert out.range_m == pytest.approx(0.95 * r)
     assert out.sigma_range_m == pytest.approx(0.95 * 2.0)
