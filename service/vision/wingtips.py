@@ -136,7 +136,7 @@ def refine_tip(
     patch = sample_grid(diff, origin_xy, grid).astype(np.float64)  # (n_s, n_t)
     side = np.abs(t) >= half_width_px + BASE_GAP_PX - 1e-9
     inband = np.abs(t) <= half_width_px + 1e-9
-    baseline = median_small(patch[:, side].ravel())
+    baseline = float(np.median(patch[:, side]))  # ~1000 samples: numpy is the faster here
     patch = patch[:, inband] - baseline
     t = t[inband]
     plateau_idx = s <= INNER_START - 1
