@@ -80,3 +80,22 @@ def test_no_plateau_gives_none() -> None:
     assert cand is not None
     flat = np.zeros_like(diff)
     assert measure_wingtips(flat, (0, 0), cand, 1.0) is None
+
+
+@pytest.mark.parametrize("offset", [-0.8, 0.8])
+def test_a_level_offset_in_the_difference_does_not_move_the_tips(offset: float) -> None:
+    # Where the background lags drifting light it is off by a fraction of a grey level over
+    # the whole tip region; summed across the wing and over the area window that would move
+    # each edge by 0.1-0.2 px. refine_tip measures the level beside the wing and removes it.
+    pos = _pos(600.0)
+    rng = np.random.default_rng(4)
+    bg = sky_with_aircraft(CAM, None, B, rng=rng, noise_sigma=0.0).astype(np.float32)
+    img = sky_with_aircraft(CAM, pos, B, rng=rng, noise_sigma=0.0)
+    diff = difference(img, bg)
+    fg = foreground_mask(diff, 0.5, 3.5, 3.0)
+    cand = select_target(find_candidates(fg, 3, 9.0, 5), (5.0, 3000.0), None)
+    assert cand is not None
+    clean = measure_wingtips(diff, (0, 0), cand, 0.5)
+    shifted = measure_wingtips(diff + np.float32(offset), (0, 0), cand, 0.5)
+    assert clean is not None and shifted is not None
+    assert shifted.span_px == pytest.approx(clean.span_px, abs=0.03)
