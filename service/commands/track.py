@@ -135,11 +135,8 @@ def register(subparsers: Any) -> None:
 
 
 def parse_wingspan(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
+    value = _number(text)
+    if not value > 0:
         raise InputError(f"--wingspan must be a positive number of metres, got {text!r}")
     return value
 
@@ -169,6 +166,7 @@ def parse_aircraft(
 
 
 def _number(text: str) -> float:
+    """float(text), or NaN when it is not a finite number."""
     try:
         value = float(text)
     except ValueError:
