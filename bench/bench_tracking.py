@@ -122,7 +122,11 @@ def _fix_arrays(fixes: list[CameraFix | None], ts: list[float]) -> dict[str, np.
 
 
 def _chain(
-    run: Path, filt: TrackStage, icfg: integrity.IntegrityConfig, heading: str = "aircraft"
+    run: Path,
+    filt: TrackStage,
+    icfg: integrity.IntegrityConfig,
+    heading: str = "aircraft",
+    sun_cam: tuple[float, float, float] | None = None,
 ) -> list[Any]:
     cam = load_camera(run / "camera.yaml")
     wingspan = json.loads((run / "scenario.json").read_text(encoding="utf-8"))["scenario"][
@@ -135,7 +139,8 @@ def _chain(
     cfg = ChainConfig(wingspan_m=float(wingspan), tracker=filt, integrity=icfg,
                       bearing_floor_px=icfg.bearing_floor_rad * cam.fx,
                       fin_arm_m=FIN_ARM_M * scale if known else None,
-                      tip_chord_m=TIP_CHORD_M * scale if known else 0.0)  # fmt: skip
+                      tip_chord_m=TIP_CHORD_M * scale if known else 0.0,
+                      sun_cam=sun_cam if known else None)  # fmt: skip
     state = initial_state(cam, cfg)
     outs: list[tuple[TrackOutput, TrackState | None]] = []
     fixes: list[CameraFix | None] = []
@@ -371,6 +376,15 @@ def _up_cam(sc: Scenario) -> tuple[float, float, float]:
     return float(up[0]), float(up[1]), float(up[2])
 
 
+def _sun_cam(sc: Scenario) -> tuple[float, float, float]:
+    """The camera-frame unit vector to the sun (as a station computes it from the date, the
+    time and its place) from the surveyed station pose."""
+    az, el = math.radians(sc.lighting.sun_azimuth_deg), math.radians(sc.lighting.sun_elevation_deg)
+    enu = np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])
+    s = build_station(sc).camera_pose.r_enu_cam.T @ enu
+    return float(s[0]), float(s[1]), float(s[2])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--work", default=str(Path(tempfile.gettempdir()) / "runway-bench-tracking"))
@@ -401,6 +415,11 @@ def main(argv: list[str] | None = None) -> int:
         help="chain: aircraft = the aircraft's fin arm and tip chord configured (image yaw, "
         "span model with the tip chord); paper = neither (cos psi from the track alone)",
     )  # fmt: skip
+    ap.add_argument(
+        "--no-sun", action="store_true",
+        help="chain, aircraft heading: do not give the chain the sun's direction (the tip "
+        "chord's seen fraction is then the configured constant, not the sunlit side's)",
+    )  # fmt: skip
     ap.add_argument("--codec", choices=CODECS, default="mp4v", help="video codec of the renders")
     ap.add_argument("--bitrate-mbps", type=float, default=None, help="h264/h265 bit rate")
     args = ap.parse_args(argv)
@@ -429,7 +448,8 @@ def main(argv: list[str] | None = None) -> int:
                 outs = _replay(run, filt, icfg)
             else:
                 stage = CvTracker() if args.stage == "cv" else filt
-                outs = _chain(run, stage, icfg, args.heading)
+                sun = None if args.no_sun else _sun_cam(sc)
+                outs = _chain(run, stage, icfg, args.heading, sun)
             _write_csv(run / "track_filter.csv", outs)
             truth = _truth_csv(run)
         fps = len(outs) / max(time.perf_counter() - t0, 1e-9)

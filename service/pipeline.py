@@ -33,7 +33,16 @@ from service.frame import Frame
 from service.geometry.pinhole import project_points
 from service.geometry.wingspan_range import fix_from_measurement
 from service.tracking.filter import ApproachFilter
-from service.tracking.heading import ImageYaw, yaw_from_fin
+from service.tracking.heading import (
+    TIP_FAR_SEEN,
+    TIP_NEAR_SHADED,
+    TIP_NEAR_SUN_SLOPE,
+    UP_CAM,
+    ImageYaw,
+    near_tip_sun_cos,
+    seen_chord_fraction,
+    yaw_from_fin,
+)
 from service.tracking.integrity import (
     RANGE_RATE_SIGMA_MPS,
     FrameGuard,
@@ -141,6 +150,13 @@ class ChainConfig:
     crabs, 0.1-0.4 on its small negative yaws with the sun on the other side, see
     docs/core.md); tip_corner_blur_px: the image blur of a thin tip corner, pixels (a corner
     much smaller does not show: the span model's w; the simulator's PSF sigma is 0.7 px);
+    sun_cam: unit vector towards the sun in the camera frame (None = not known), which
+    replaces tip_chord_seen and the corner fade, while the track tells which wing tip is the
+    near one, by the lighting of the near tip's side face (heading.seen_chord_fraction:
+    c_seen / c = (tip_far_seen + tip_near_shaded - tip_near_sun_slope max(cos, 0)) / 2,
+    1-sigma tip_chord_lit_sigma; fitted on the simulator's white aircraft, see
+    bench/bench_tip_chord.py and docs/core.md; the station computes the sun from the date,
+    the time and its place);
     line_span_px: below this span (predicted, or the mask's
     while searching) the wing is measured as a thin line through the fuselage
     (service.vision.line_tips) instead of from the mask's end points; span_floor_px /
@@ -216,6 +232,11 @@ class ChainConfig:
     tip_chord_seen: float = 0.6
     tip_chord_seen_sigma: float = 0.2
     tip_corner_blur_px: float = 0.5
+    sun_cam: tuple[float, float, float] | None = None
+    tip_far_seen: float = TIP_FAR_SEEN
+    tip_near_shaded: float = TIP_NEAR_SHADED
+    tip_near_sun_slope: float = TIP_NEAR_SUN_SLOPE
+    tip_chord_lit_sigma: float = 0.12
     line_span_px: float = 28.0
     span_floor_px: float = 0.7
     line_span_floor_px: float = 1.2
@@ -233,10 +254,18 @@ class ChainConfig:
             raise ValueError(f"tip_chord_m must be in [0, wingspan_m), got {self.tip_chord_m}")
         if not (math.isfinite(self.tip_corner_blur_px) and self.tip_corner_blur_px >= 0.0):
             raise ValueError(f"tip_corner_blur_px must be >= 0, got {self.tip_corner_blur_px}")
-        for name in ("tip_chord_seen", "tip_chord_seen_sigma"):
+        for name in ("tip_chord_seen", "tip_chord_seen_sigma", "tip_chord_lit_sigma"):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
+        for name in ("tip_far_seen", "tip_near_shaded", "tip_near_sun_slope"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and -2.0 <= v <= 2.0):
+                raise ValueError(f"{name} must be in [-2, 2], got {v}")
+        if self.sun_cam is not None:
+            sun = np.asarray(self.sun_cam, dtype=np.float64)
+            if not (sun.shape == (3,) and np.all(np.isfinite(sun)) and np.linalg.norm(sun) > 0):
+                raise ValueError(f"sun_cam must be a non-zero 3-vector, got {self.sun_cam}")
 
     @property
     def tip_chord_seen_m(self) -> float:
@@ -515,6 +544,64 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     return target, meas, noise, yaw
 
 
+def _with_chord(
+    fix: CameraFix, meas: WingspanMeasurement, track: TrackState | None, cfg: ChainConfig
+) -> CameraFix:
+    """The fix with the span model's tip chord (service.tracking.heading): c_seen from the
+    lighting of the near tip's side face when cfg.sun_cam is given and the track's velocity
+    tells which tip is the near one (seen_chord_fraction; no corner fade), else the
+    configured tip_chord_seen with the corner fade (tip_corner_blur_px)."""
+    c, b = cfg.tip_chord_m, cfg.wingspan_m
+    sun_cos = None
+    # Which tip is the near one: the yaw the velocity (or the line of sight) implies plus the
+    # crab the image measured (ApproachFilter's FilterTrack), as soon as it is measured and
+    # outside the filter's deadband, not only once the filter applies it: the seen chord
+    # then does not jump when the crab is applied (the filter re-scales the track by g(new)
+    # / g(old) with one chord ratio). The fit is for an approaching aircraft (seen from
+    # behind, the far tip's outermost point is its thin trailing edge).
+    yaw = _near_tip_yaw(track, cfg)
+    applied = getattr(track, "yaw_rel_los_rad", None)
+    # The filter's g uses the yaw it applies: while that has the other sign (a crab measured
+    # but not applied yet), |sin psi| c_seen would hold the wrong tip's chord at the wrong
+    # yaw, and the configured constant with its fade is kept.
+    agree = isinstance(applied, float) and yaw is not None and applied * yaw > 0.0
+    if cfg.sun_cam is not None and track is not None and yaw is not None and agree:
+        approaching = float(track.x[3:] @ track.x[:3]) < 0.0
+        up = np.asarray(getattr(cfg.tracker, "up_cam", UP_CAM), dtype=np.float64)
+        sun = np.asarray(cfg.sun_cam, dtype=np.float64)
+        if approaching:
+            sun_cos = near_tip_sun_cos(fix.pos_cam_m, yaw, sun, up_cam=up)
+    if sun_cos is None:
+        return replace(
+            fix,
+            chord_ratio=cfg.tip_chord_seen_m / b,
+            sigma_chord_ratio=cfg.tip_chord_seen_sigma * c / b,
+            chord_blur_ratio=cfg.tip_corner_blur_px / max(meas.span_px, 1.0),
+        )
+    seen = seen_chord_fraction(
+        sun_cos, cfg.tip_far_seen, cfg.tip_near_shaded, cfg.tip_near_sun_slope
+    )
+    return replace(
+        fix,
+        chord_ratio=max(seen, 0.0) * c / b,
+        sigma_chord_ratio=cfg.tip_chord_lit_sigma * c / b,
+        chord_blur_ratio=0.0,
+    )
+
+
+def _near_tip_yaw(track: TrackState | None, cfg: ChainConfig) -> float | None:
+    """The track's best yaw for which tip is the near one (see _with_chord), None unknown."""
+    geo = getattr(track, "geo_yaw_rad", None)
+    if track is None or not isinstance(geo, float) or not math.isfinite(geo):
+        return None
+    crab = getattr(track, "crab_rad", 0.0)
+    deadband = float(getattr(cfg.tracker, "crab_deadband_rad", 0.1))
+    measured = getattr(track, "crab_sigma_rad", None) is not None
+    if measured and isinstance(crab, float) and math.isfinite(crab) and abs(crab) > deadband:
+        return geo + crab
+    return geo
+
+
 def _measure_tips(  # noqa: PLR0917 - the stage inputs in chain order
     diff: np.ndarray,
     origin_xy: tuple[int, int],
@@ -652,12 +739,7 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     if meas is not None:
         fix = fix_from_measurement(state.cam, meas, cfg.wingspan_m, t_s)
     if fix is not None and meas is not None and cfg.tip_chord_m > 0.0:
-        fix = replace(
-            fix,
-            chord_ratio=cfg.tip_chord_seen_m / cfg.wingspan_m,
-            sigma_chord_ratio=cfg.tip_chord_seen_sigma * cfg.tip_chord_m / cfg.wingspan_m,
-            chord_blur_ratio=cfg.tip_corner_blur_px / max(meas.span_px, 1.0),
-        )
+        fix = _with_chord(fix, meas, track, cfg)
     if fix is not None and yaw is not None:
         fix = replace(fix, yaw_img_rad=yaw.yaw_rel_los_rad, sigma_yaw_img_rad=yaw.sigma_rad)
     switch = (

@@ -7,22 +7,40 @@ paper B's assumption is too long by 1 / cos(psi) (paper B's correction, Table 3)
 
 The tips the vision finds are the outermost points of the silhouette, not the tips'
 mid-chord points (where the wingspan b is defined): yawed by psi, each tip's chord c
-projects c/2 |sin psi| beyond it, the leading-edge corner of one tip and the trailing-edge
-corner of the other. The measured span is therefore
+projects c/2 |sin psi| beyond it. The measured span is therefore
 
     w(psi) = (f / R) (b cos psi + c_seen |sin psi|)                 (span model)
 
-with c_seen the part of the tip chord that stands out of the sky: the thin edges of the
-aerofoil fade below the detection threshold near the corners, and which edge fades depends
-on its lighting (measured on the simulator's light aircraft, tip chord 0.9 m: the leading
-edge corner shows 0.5-0.75 of its half chord, the trailing edge corner between nothing and
-0.9 of it as the sun moves round; see docs/core.md). The range correction is
+with c_seen = (c / 2) (f_far + f_near) the part of the tip chord the area method
+(service.vision.wingtips) measures beyond the two mid-chord points. What each tip shows
+was measured on noiseless renders (bench/bench_tip_chord.py: the bench scenarios at
+120-400 m, yaw 2-21 deg, the sun at four azimuths, the simulator's white aircraft, tip
+chord 0.9 m; see docs/core.md), and it follows the tip's geometry and lighting, not the
+size of the corner against the blur:
+- the far tip's outermost point is its leading-edge corner, the end of the wing's own front
+  faces: f_far 0.66-1.04 (0.79 median over corners >= 1 px) whatever the sun, the range or
+  the yaw;
+- the near tip's outermost point is its trailing-edge corner, beyond its side face (the end
+  cap, normal along the wing out of the tip, seen obliquely): f_near follows that face's
+  contrast. Shaded, it is dark like the wing's front and f_near is 0.4-1.0; sunlit, a white
+  face approaches the bright sky, the corner fades out and the wing's front faces, which
+  end at the leading-edge corner (inboard of the mid-chord point on this tip), make the tip
+  read short: f_near -0.15 to -0.54. Lambert's law makes the face's radiance linear in the
+  sun's cosine on it: f_near = 0.52 - 1.19 max(cos, 0) (seen_chord_fraction; residual RMS of
+  c_seen / c 0.095 over the 48 noiseless cases with corners >= 0.3 px, against 0.20 for one
+  constant). Corners of 0.2-0.3 px show the same fractions as 1-3 px ones.
+The range correction is
 
     R = g(psi) R_meas,    g(psi) = cos psi + k w |sin psi|,    k = c_seen / b
 
-(k = 0 is paper B's cos psi); w in [0, 1] lets a corner e = k |sin psi| / 2 that is small
-against the blur of a thin edge r0 (tip_corner_blur_px over the span) fade out: near zero
-yaw the corner is a fraction of a pixel and does not show (span_factor).
+(k = 0 is paper B's cos psi). Without the sun's direction (or while the track cannot tell
+which tip is the near one) the chain uses one configured c_seen (0.6 c: the crab scenarios'
+shaded near tip) with w in [0, 1], a fade of a corner e = k |sin psi| / 2 small against
+r0 (tip_corner_blur_px over the span) (span_factor). The fade is empirical: the noiseless
+renders show no such fade; on the bench it stands in for the sunlit near tip of the small-yaw
+scenarios (crab 0, the approach, the departure) and for a span shortfall of the chain at
+450-600 m that has nothing to do with the chord (the approach's spans there are 0.4 px short
+on mp4v, H.264 and FFV1 alike at 2 deg of yaw), and the chain keeps it with the sun too.
 
 Where the wing points comes from the track: in straight flight without crab the wing is
 horizontal and perpendicular to the velocity, d = normalise(v x up), psi = asin(d . u); in a
@@ -62,6 +80,23 @@ FIN_CONTRAST_FRAC = 0.12
 # FIN_MAX_YAW_RAD: no aircraft lands crabbed by more than ~35 deg.
 FIN_MIN_SPAN_PX = 40.0
 FIN_MAX_YAW_RAD = 0.6
+
+
+# The span model with the two tips apart (bench/bench_tip_chord.py: noiseless renders of the
+# bench scenarios at 120-400 m, the sun at four azimuths; see the module docstring). Of an
+# approaching aircraft the far tip's outermost point is its leading-edge corner, the outline
+# of the wing's own front faces: it shows TIP_FAR_SEEN of its half chord (0.66-1.04 over
+# yaws 3-18 deg, ranges and suns). The near tip's outermost point is its trailing-edge corner
+# beyond its side face (the tip's end cap, normal along the wing, out of the tip), and how
+# much of it shows follows that face's contrast: shaded, it is as dark as the wing's front
+# and shows TIP_NEAR_SHADED; sunlit, a white aircraft's side face approaches the sky's
+# brightness and fades out, the tip reading short of its mid-chord point (-0.15 to -0.54)
+# (Lambert: linear in the sun's cosine on that face, TIP_NEAR_SUN_SLOPE per unit). Fitted
+# on the simulator's white aircraft under a clear sky (residual RMS of c_seen / c 0.095,
+# against 0.20 for one constant); another paint or an overcast sky changes both.
+TIP_FAR_SEEN = 0.79
+TIP_NEAR_SHADED = 0.52
+TIP_NEAR_SUN_SLOPE = 1.19
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +147,61 @@ def span_factor_sigma(
     else:
         chord = abs(math.sin(psi_rad))
     return math.hypot(yaw, chord * sigma_ratio)
+
+
+def seen_chord_fraction(
+    sun_cos: float,
+    far_seen: float = TIP_FAR_SEEN,
+    near_shaded: float = TIP_NEAR_SHADED,
+    near_sun_slope: float = TIP_NEAR_SUN_SLOPE,
+) -> float:
+    """c_seen / c_tip of the span model from the lighting of the near tip's side face.
+
+    The span holds (c / 2) |sin psi| of each tip's chord times what shows of its outer
+    corner: f_far of the far tip's leading-edge corner, f_near = near_shaded -
+    near_sun_slope max(sun_cos, 0) of the near tip's (sun_cos: the cosine of the sun on the
+    near tip's side face, whose normal points along the wing out of that tip). So c_seen / c
+    = (f_far + f_near) / 2 (module constants: the simulator's white aircraft)."""
+    f_near = near_shaded - near_sun_slope * max(sun_cos, 0.0)
+    return 0.5 * (far_seen + f_near)
+
+
+def near_tip_sun_cos(
+    pos_cam_m: FloatArray,
+    yaw_rel_los_rad: float,
+    sun_cam: FloatArray,
+    *,
+    up_cam: FloatArray = UP_CAM,
+    min_yaw_rad: float = 0.002,
+) -> float | None:
+    """The sun's cosine on the near wing tip's side face (seen_chord_fraction's sun_cos) of
+    an approaching aircraft at pos_cam_m yawed by psi = yaw_rel_los_rad (HeadingCorrection's
+    sign: psi > 0, the right tip is the farther), or None when |psi| < min_yaw_rad (no tip is
+    the near one) or the inputs are not finite.
+
+    The wing is level: its direction d (towards the right tip) is horizontal with d . u =
+    sin psi, d = cos psi (up x u_h) + sin psi u_h (u_h: the line of sight u made horizontal;
+    for psi = 0, d = up x u_h is wing_direction_cam's for a velocity along -u). The near
+    tip's side face points along the wing out of that tip: -d for psi > 0, d for psi < 0."""
+    pos = np.asarray(pos_cam_m, dtype=np.float64)
+    sun = np.asarray(sun_cam, dtype=np.float64)
+    up = np.asarray(up_cam, dtype=np.float64)
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(sun)) and np.all(np.isfinite(up))):
+        return None
+    if not (math.isfinite(yaw_rel_los_rad) and abs(yaw_rel_los_rad) >= min_yaw_rad):
+        return None
+    n_up, n_sun = float(np.linalg.norm(up)), float(np.linalg.norm(sun))
+    if not (n_up > 0.0 and n_sun > 0.0):
+        return None
+    up = up / n_up
+    u_h = pos - float(pos @ up) * up
+    n_h = float(np.linalg.norm(u_h))
+    if not n_h > 1e-9 * max(float(np.linalg.norm(pos)), 1e-9):
+        return None  # straight overhead: the line of sight gives the wing no direction
+    u_h = u_h / n_h
+    d = math.cos(yaw_rel_los_rad) * np.cross(up, u_h) + math.sin(yaw_rel_los_rad) * u_h
+    outward = -d if yaw_rel_los_rad > 0.0 else d
+    return float(outward @ sun) / n_sun
 
 
 def _rotate_about(v: FloatArray, axis: FloatArray, angle_rad: float) -> FloatArray:
