@@ -547,40 +547,25 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
 def _with_chord(
     fix: CameraFix, meas: WingspanMeasurement, track: TrackState | None, cfg: ChainConfig
 ) -> CameraFix:
-    """The fix with the span model's tip chord (service.tracking.heading): c_seen from the
-    lighting of the near tip's side face when cfg.sun_cam is given and the track's velocity
-    tells which tip is the near one (seen_chord_fraction; no corner fade), else the
-    configured tip_chord_seen with the corner fade (tip_corner_blur_px)."""
+    """The fix with the span model's tip chord (service.tracking.heading).
+
+    The configured tip_chord_seen with its corner fade (tip_corner_blur_px), unless the sun
+    (cfg.sun_cam) lights the near tip's side face and lowers what shows below it
+    (seen_chord_fraction, no fade): the constant is the shaded near tip's, measured in the
+    chain on the bench's crabs, whose near tip is in the shade. Which tip is the near one
+    comes from the track (_near_tip_yaw); only while the filter applies a yaw of the same
+    sign (a crab measured but not yet applied would put the other tip's chord into g at the
+    wrong yaw), and only for an approaching aircraft (the fit's case: seen from behind, the
+    far tip's outermost point is its thin trailing edge)."""
     c, b = cfg.tip_chord_m, cfg.wingspan_m
-    sun_cos = None
-    # Which tip is the near one: the yaw the velocity (or the line of sight) implies plus the
-    # crab the image measured (ApproachFilter's FilterTrack), as soon as it is measured and
-    # outside the filter's deadband, not only once the filter applies it: the seen chord
-    # then does not jump when the crab is applied (the filter re-scales the track by g(new)
-    # / g(old) with one chord ratio). The fit is for an approaching aircraft (seen from
-    # behind, the far tip's outermost point is its thin trailing edge).
-    yaw = _near_tip_yaw(track, cfg)
-    applied = getattr(track, "yaw_rel_los_rad", None)
-    # The filter's g uses the yaw it applies: while that has the other sign (a crab measured
-    # but not applied yet), |sin psi| c_seen would hold the wrong tip's chord at the wrong
-    # yaw, and the configured constant with its fade is kept.
-    agree = isinstance(applied, float) and yaw is not None and applied * yaw > 0.0
-    if cfg.sun_cam is not None and track is not None and yaw is not None and agree:
-        approaching = float(track.x[3:] @ track.x[:3]) < 0.0
-        up = np.asarray(getattr(cfg.tracker, "up_cam", UP_CAM), dtype=np.float64)
-        sun = np.asarray(cfg.sun_cam, dtype=np.float64)
-        if approaching:
-            sun_cos = near_tip_sun_cos(fix.pos_cam_m, yaw, sun, up_cam=up)
-    if sun_cos is None:
+    seen = _sunlit_seen(fix, track, cfg)
+    if seen is None or not seen < cfg.tip_chord_seen:
         return replace(
             fix,
             chord_ratio=cfg.tip_chord_seen_m / b,
             sigma_chord_ratio=cfg.tip_chord_seen_sigma * c / b,
             chord_blur_ratio=cfg.tip_corner_blur_px / max(meas.span_px, 1.0),
         )
-    seen = seen_chord_fraction(
-        sun_cos, cfg.tip_far_seen, cfg.tip_near_shaded, cfg.tip_near_sun_slope
-    )
     return replace(
         fix,
         chord_ratio=max(seen, 0.0) * c / b,
@@ -589,8 +574,33 @@ def _with_chord(
     )
 
 
+def _sunlit_seen(fix: CameraFix, track: TrackState | None, cfg: ChainConfig) -> float | None:
+    """c_seen / c from the sun on the near tip's side face (see _with_chord), None unknown."""
+    if cfg.sun_cam is None or track is None:
+        return None
+    yaw = _near_tip_yaw(track, cfg)
+    applied = getattr(track, "yaw_rel_los_rad", None)
+    if yaw is None or not (isinstance(applied, float) and applied * yaw > 0.0):
+        return None
+    if not float(track.x[3:] @ track.x[:3]) < 0.0:
+        return None  # receding
+    up = np.asarray(getattr(cfg.tracker, "up_cam", UP_CAM), dtype=np.float64)
+    sun_cos = near_tip_sun_cos(
+        fix.pos_cam_m, yaw, np.asarray(cfg.sun_cam, dtype=np.float64), up_cam=up
+    )
+    if sun_cos is None:
+        return None
+    return seen_chord_fraction(
+        sun_cos, cfg.tip_far_seen, cfg.tip_near_shaded, cfg.tip_near_sun_slope
+    )
+
+
 def _near_tip_yaw(track: TrackState | None, cfg: ChainConfig) -> float | None:
-    """The track's best yaw for which tip is the near one (see _with_chord), None unknown."""
+    """The track's best yaw for which tip is the near one, None unknown: the yaw the
+    velocity (or the line of sight) implies plus the crab the image measured
+    (ApproachFilter's FilterTrack) once it is outside the filter's deadband, whether or not
+    applied yet (so the chord does not flip when the filter applies it; the filter re-scales
+    the track by g(new) / g(old) with one chord ratio)."""
     geo = getattr(track, "geo_yaw_rad", None)
     if track is None or not isinstance(geo, float) or not math.isfinite(geo):
         return None

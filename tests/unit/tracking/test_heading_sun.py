@@ -135,31 +135,37 @@ def test_chain_takes_the_chord_from_the_sun_when_it_knows_the_near_tip() -> None
     plain = _with_chord(fix, meas, _track(pos, vel, -0.1), base)
     assert plain.chord_ratio == pytest.approx(0.6 * 0.9 / B_M)
     assert plain.chord_blur_ratio > 0.0
-    for yaw in (-0.1, 0.1):
-        got = _with_chord(fix, meas, _track(pos, vel, yaw), lit)
-        cos = near_tip_sun_cos(pos, yaw, sun)
-        assert cos is not None
-        want = max(seen_chord_fraction(cos), 0.0) * 0.9 / B_M
-        assert got.chord_ratio == pytest.approx(want)
-        assert got.sigma_chord_ratio == pytest.approx(lit.tip_chord_lit_sigma * 0.9 / B_M)
-        assert got.chord_blur_ratio == 0.0  # no corner fade: the area method shows a small one
-    # the sun at camera +x lights the aircraft's left tip, the near one when psi > 0
-    sunny = _with_chord(fix, meas, _track(pos, vel, 0.1), lit).chord_ratio
-    shaded = _with_chord(fix, meas, _track(pos, vel, -0.1), lit).chord_ratio
-    assert sunny < shaded
-    # the image's crab picks the near tip once measured beyond the filter's deadband (0.1
-    # rad) and applied by the filter (whose g then holds the same yaw)
-    at_sum = _with_chord(fix, meas, _track(pos, vel, 0.2), lit).chord_ratio
-    assert at_sum < shaded
+    # The sun at camera +x lights the aircraft's left tip, the near one when psi > 0: the
+    # lit side face lowers the seen chord below the constant (no fade then)...
+    got = _with_chord(fix, meas, _track(pos, vel, 0.1), lit)
+    cos = near_tip_sun_cos(pos, 0.1, sun)
+    assert cos is not None and cos > 0.5
+    want = seen_chord_fraction(cos)
+    assert want < lit.tip_chord_seen
+    assert got.chord_ratio == pytest.approx(max(want, 0.0) * 0.9 / B_M)
+    assert got.sigma_chord_ratio == pytest.approx(lit.tip_chord_lit_sigma * 0.9 / B_M)
+    assert got.chord_blur_ratio == 0.0  # no corner fade: the area method shows a small one
+    sunny = got.chord_ratio
+    # ... a shaded one keeps the constant (the shaded near tip's) and its fade
+    shaded = _with_chord(fix, meas, _track(pos, vel, -0.1), lit)
+    assert shaded.chord_ratio == pytest.approx(plain.chord_ratio)
+    assert shaded.chord_blur_ratio == pytest.approx(plain.chord_blur_ratio)
+    # The image's crab picks the near tip once measured beyond the filter's deadband (0.1
+    # rad), if the filter applies a yaw of the same sign.
     crabbed = _track(pos, vel, -0.1, crab=0.3, measured=True, applied=0.2)
+    at_sum = _with_chord(fix, meas, _track(pos, vel, 0.2), lit).chord_ratio
     assert _with_chord(fix, meas, crabbed, lit).chord_ratio == pytest.approx(at_sum)
-    small = _track(pos, vel, -0.1, crab=0.09, measured=True, applied=-0.01)
-    assert _with_chord(fix, meas, small, lit).chord_ratio == pytest.approx(shaded)
-    unmeasured = _track(pos, vel, -0.1, crab=0.3)
-    assert _with_chord(fix, meas, unmeasured, lit).chord_ratio == pytest.approx(shaded)
-    # measured but not applied yet: the filter's yaw has the other sign, the constant stays
-    waiting = _track(pos, vel, -0.1, crab=0.3, measured=True)
+    assert at_sum < plain.chord_ratio
+    waiting = _track(pos, vel, -0.1, crab=0.3, measured=True)  # not applied yet
     assert _with_chord(fix, meas, waiting, lit).chord_ratio == pytest.approx(plain.chord_ratio)
+    small = _track(pos, vel, 0.05, crab=-0.09, measured=True)  # inside the deadband
+    at_geo = _with_chord(fix, meas, _track(pos, vel, 0.05), lit).chord_ratio
+    assert _with_chord(fix, meas, small, lit).chord_ratio == pytest.approx(at_geo)
+    assert at_geo < plain.chord_ratio
+    unmeasured = _track(pos, vel, 0.1, crab=-0.3)
+    assert _with_chord(fix, meas, unmeasured, lit).chord_ratio == pytest.approx(sunny)
+    measured = _track(pos, vel, 0.1, crab=-0.3, measured=True)  # the other tip: shaded
+    assert _with_chord(fix, meas, measured, lit).chord_ratio == pytest.approx(plain.chord_ratio)
     # without a track, a yaw the track applied, or while receding: the configured constant
     for track in (None, _track(pos, vel, None), _track(pos, -vel, -0.1)):
         assert _with_chord(fix, meas, track, lit).chord_ratio == pytest.approx(plain.chord_ratio)
