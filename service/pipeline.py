@@ -150,13 +150,14 @@ class ChainConfig:
     crabs, 0.1-0.4 on its small negative yaws with the sun on the other side, see
     docs/core.md); tip_corner_blur_px: the image blur of a thin tip corner, pixels (a corner
     much smaller does not show: the span model's w; the simulator's PSF sigma is 0.7 px);
-    sun_cam: unit vector towards the sun in the camera frame (None = not known), which
-    replaces tip_chord_seen and the corner fade, while the track tells which wing tip is the
-    near one, by the lighting of the near tip's side face (heading.seen_chord_fraction:
-    c_seen / c = (tip_far_seen + tip_near_shaded - tip_near_sun_slope max(cos, 0)) / 2,
-    1-sigma tip_chord_lit_sigma; fitted on the simulator's white aircraft, see
-    bench/bench_tip_chord.py and docs/core.md; the station computes the sun from the date,
-    the time and its place);
+    sun_cam: vector towards the sun in the camera frame (None = not known): while the track
+    tells which wing tip is the near one and the sun lights that tip's side face, the seen
+    fraction is lowered from tip_chord_seen (the shaded near tip's) to
+    heading.seen_chord_fraction's, c_seen / c = (tip_far_seen + tip_near_shaded -
+    tip_near_sun_slope max(cos, 0)) / 2 with 1-sigma tip_chord_lit_sigma and no corner fade
+    (fitted on the simulator's white aircraft under a clear sky, see
+    bench/bench_tip_chord.py and docs/core.md; a station would compute the sun from the
+    date, the time and its place: not done yet);
     line_span_px: below this span (predicted, or the mask's
     while searching) the wing is measured as a thin line through the fuselage
     (service.vision.line_tips) instead of from the mask's end points; span_floor_px /

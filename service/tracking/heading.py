@@ -33,14 +33,15 @@ The range correction is
 
     R = g(psi) R_meas,    g(psi) = cos psi + k w |sin psi|,    k = c_seen / b
 
-(k = 0 is paper B's cos psi). Without the sun's direction (or while the track cannot tell
-which tip is the near one) the chain uses one configured c_seen (0.6 c: the crab scenarios'
-shaded near tip) with w in [0, 1], a fade of a corner e = k |sin psi| / 2 small against
-r0 (tip_corner_blur_px over the span) (span_factor). The fade is empirical: the noiseless
-renders show no such fade; on the bench it stands in for the sunlit near tip of the small-yaw
-scenarios (crab 0, the approach, the departure) and for a span shortfall of the chain at
-450-600 m that has nothing to do with the chord (the approach's spans there are 0.4 px short
-on mp4v, H.264 and FFV1 alike at 2 deg of yaw), and the chain keeps it with the sun too.
+(k = 0 is paper B's cos psi). The chain (service.pipeline) uses one configured c_seen, 0.6 c
+(the bench crabs' shaded near tip), with w in [0, 1], a fade of a corner e = k |sin psi| / 2
+small against r0 (tip_corner_blur_px over the span) (span_factor); given the sun's
+direction it lowers c_seen to seen_chord_fraction's where the near tip's side face is sunlit
+(no fade then). The fade is empirical: the noiseless renders show none; on the bench it
+stands in for the sunlit near tip of the small-yaw scenarios (crab 0, the approach, the
+departure) and for a span shortfall of the chain at 450-600 m that is not the chord (the
+approach's spans there are ~0.4 px short on mp4v, H.264 and FFV1 alike, at 2 deg of yaw,
+while its noiseless spans are within 0.1 px).
 
 Where the wing points comes from the track: in straight flight without crab the wing is
 horizontal and perpendicular to the velocity, d = normalise(v x up), psi = asin(d . u); in a
