@@ -85,6 +85,15 @@ def _near_tip(r: Renderer, frame: int) -> tuple[bool, float]:
     return bool(tr.tips_uv[near, 0] < tr.tips_uv[1 - near, 0]), sun_cos
 
 
+def _elevation_deg(r: Renderer, frame: int) -> float:
+    """The camera's elevation above the wing's plane seen from the aircraft (+ = the camera
+    sees the underside): the angle the chord is tilted by in the view."""
+    pos, rot = r._pose_cam(state_at(r.sc, frame / r.sc.fps))
+    down = rot @ np.array([0.0, 0.0, 1.0])  # body z (down), camera frame
+    to_cam = -pos / float(np.linalg.norm(pos))
+    return math.degrees(math.asin(float(np.clip(to_cam @ down, -1.0, 1.0))))
+
+
 def measure(r: Renderer, frame: int, noise: float) -> dict[str, float] | None:
     """f_near, f_far, corner (px), range, psi of one frame; None when nothing was measured."""
     d = _difference(r, frame, noise)
@@ -110,7 +119,8 @@ def measure(r: Renderer, frame: int, noise: float) -> dict[str, float] | None:
     f_near = (off_l if near_left else off_r) / corner
     f_far = (off_r if near_left else off_l) / corner
     return {"range": tr.range_m, "psi": tr.yaw_rel_los_deg, "corner": corner,
-            "f_near": f_near, "f_far": f_far, "sun_cos": sun_cos}  # fmt: skip
+            "f_near": f_near, "f_far": f_far, "sun_cos": sun_cos,
+            "elev": _elevation_deg(r, frame)}  # fmt: skip
 
 
 def main() -> None:
@@ -121,7 +131,7 @@ def main() -> None:
     ap.add_argument("--noise", type=float, default=0.0, help="white noise sigma, grey levels")
     args = ap.parse_args()
     ranges = [float(x) for x in args.ranges.split(",")]
-    print("scenario    sun  range   psi  corner px  sun_cos   f_far  f_near  c_seen/c")
+    print("scenario    sun  range   psi  elev  corner px  sun_cos   f_far  f_near  c_seen/c")
     for name in args.scenarios.split(","):
         scen, seed, over = SCENARIOS[name]
         base = make_scenario(scen, seed=seed, **over)
@@ -131,7 +141,8 @@ def main() -> None:
             r = Renderer(make_scenario(scen, seed=seed, **{**over, "lighting": light}))
             rows = [m for f in frames if (m := measure(r, f, args.noise)) is not None]
             for m in rows:
-                print(f"{name:10s} {az:4.0f} {m['range']:6.0f} {m['psi']:6.1f} {m['corner']:9.3f}"
+                print(f"{name:10s} {az:4.0f} {m['range']:6.0f} {m['psi']:6.1f} {m['elev']:5.1f}"
+                      f" {m['corner']:9.3f}"
                       f"  {m['sun_cos']:7.2f}  {m['f_far']:6.2f}  {m['f_near']:6.2f}  "
                       f"{0.5 * (m['f_far'] + m['f_near']):7.2f}")  # fmt: skip
             big = [m for m in rows if m["corner"] >= 0.3]
