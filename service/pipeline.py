@@ -147,9 +147,11 @@ class ChainConfig:
     its 1-sigma (the span model of service.tracking.heading: the leading-edge corner of one
     tip shows 0.5-0.75 of its half chord, the trailing-edge corner of the other between
     nothing and 0.9, with the lighting; 0.6 was measured on the simulator's 10 and 20 deg
-    crabs, 0.1-0.4 on its small negative yaws with the sun on the other side, see
-    docs/core.md); tip_corner_blur_px: the image blur of a thin tip corner, pixels (a corner
-    much smaller does not show: the span model's w; the simulator's PSF sigma is 0.7 px);
+    crabs, whose near tip is shaded, 0.1-0.4 on its small negative yaws, whose near tip is
+    sunlit, see docs/core.md); tip_corner_blur_px: the span model's corner fade w, pixels
+    (a corner much smaller is faded out; empirical: the area method shows sub-pixel corners
+    in full, the fade stands in for the sunlit near tip and a chain span shortfall at
+    450-600 m, see service.tracking.heading);
     sun_cam: vector towards the sun in the camera frame (None = not known): while the track
     tells which wing tip is the near one and the sun lights that tip's side face, the seen
     fraction is lowered from tip_chord_seen (the shaded near tip's) to

@@ -141,10 +141,12 @@ def test_compensate_fix_can_leave_the_sigma_to_the_range_floor() -> None:
     assert out.sigma_range_m == pytest.approx(0.95 * 2.0)
 
 
-def test_a_corner_much_smaller_than_the_blur_does_not_show() -> None:
+def test_the_fade_drops_a_corner_much_smaller_than_its_blur() -> None:
+    # The span model's empirical corner fade w (service.tracking.heading; the area method
+    # itself shows sub-pixel corners in full, tests/unit/vision/test_wingtips_chord.py).
     k, r0 = 0.9 / 8.5, 0.5 / 120.0  # 0.9 m chord seen, 0.5 px blur on a 120 px span
     tiny, big = math.radians(0.5), math.radians(20.0)
-    # 0.5 deg: a 0.05 px corner, invisible; 20 deg: 2 px, shown in full.
+    # 0.5 deg: a 0.05 px corner, faded out; 20 deg: 2 px, kept in full.
     assert span_factor(tiny, k, r0) == pytest.approx(math.cos(tiny), abs=1e-6)
     assert span_factor(big, k, r0) == pytest.approx(span_factor(big, k), rel=2e-3)
     assert math.cos(big) < span_factor(big, k, r0)
