@@ -11,6 +11,11 @@ Validity policy, in one place: the guidance handed to the uplink, the API and th
 valid only when the chain says so, every number is finite, and the protection level is within
 `chain.alert_limit_m`. The API additionally reports a track invalid once it is older than
 `server.stale_after_s` (a stalled camera).
+
+The sun (for the span model's sunlit near tip, ChainConfig.sun_cam): the core never reads the
+clock, so the worker asks its SunFeed for the sun at the UTC wall clock (clock_unix) about
+once a minute (the sun moves 0.25 deg/min) and hands the chain a config with the new
+direction, between two frames.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from service.adapters.recorder import Recorder, SessionPolicy, row_from
 from service.adapters.source import FrameSource
 from service.errors import SourceError
 from service.frame import Frame
+from service.geometry.sun import SunDirection
 from service.guidance.compute import Guidance, guidance_from_track
 from service.pipeline import ChainConfig, ChainState, initial_state, reset_background, step
 from service.tracking.output import TrackOutput, TrackStatus
@@ -54,6 +60,22 @@ class UplinkPort(Protocol):
     def disarm(self) -> None: ...
 
     def status(self) -> Any: ...
+
+
+@dataclass(frozen=True, slots=True)
+class SunFeed:
+    """Where the chain's sun direction comes from (settings `chain.sun`).
+
+    source: 'simulator' (the simulated camera's own lighting), 'clock' (the station's site
+    and the UTC wall clock), 'off' (chain.sun is off) or 'unknown' (no surveyed site); at:
+    the sun at a UTC time given as Unix seconds (None for 'off' / 'unknown'); refresh_s: how
+    often the worker asks again; note: why the sun is off or unknown.
+    """
+
+    source: str
+    at: Callable[[float], SunDirection] | None = None
+    refresh_s: float = 60.0
+    note: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,6 +163,7 @@ class Runtime:
         clock: Callable[[], float] = time.monotonic,
         clock_unix: Callable[[], float] = time.time,
         stop_at_end: bool = True,
+        sun: SunFeed | None = None,
     ) -> None:
         self.camera = camera
         self.station = station
@@ -154,6 +177,9 @@ class Runtime:
         self.clock = clock
         self.clock_unix = clock_unix
         self.stop_at_end = stop_at_end
+        self.sun_feed = sun if sun is not None else SunFeed("off", note="no sun feed")
+        self._sun: SunDirection | None = None
+        self._sun_unix_s: float | None = None
         self._setup_json = setup_json(station, camera, chain.wingspan_m)
         self._state: ChainState = initial_state(camera, chain)
         self._commands: queue.Queue[tuple[str, concurrent.futures.Future[dict[str, Any]]]] = (
@@ -172,6 +198,7 @@ class Runtime:
         self._ended = False
         self._last_error: str | None = None
         self.started_s = clock()
+        self._refresh_sun()
 
     # -- lifecycle (called from the API's lifespan) -------------------------------------------
     def subscribe(self, publish: Callable[[Snapshot], None]) -> None:
@@ -332,7 +359,42 @@ class Runtime:
             guidance = dataclasses.replace(guidance, valid=False)
         return guidance, integrity_ok
 
+    def _refresh_sun(self) -> None:
+        """Ask the sun feed again when refresh_s of wall clock have passed (either way: a
+        clock stepped back is a new time too) and give the chain the new direction."""
+        feed = self.sun_feed
+        if feed.at is None:
+            return
+        now = self.clock_unix()
+        if self._sun_unix_s is not None and abs(now - self._sun_unix_s) < feed.refresh_s:
+            return
+        self._sun_unix_s = now
+        try:
+            sun: SunDirection | None = feed.at(now)
+        except Exception as exc:  # a failing feed is an unknown sun, never a dead station
+            log.warning("sun direction failed: %s", exc)
+            sun = None
+        self._sun = sun
+        sun_cam = None if sun is None else sun.sun_cam
+        if sun_cam != self.chain.sun_cam:
+            self.chain = dataclasses.replace(self.chain, sun_cam=sun_cam)
+            self._state = dataclasses.replace(self._state, cfg=self.chain)
+
+    def sun_status(self) -> dict[str, Any]:
+        """What the chain knows of the sun, for /api/health (any thread)."""
+        sun, t = self._sun, self._sun_unix_s
+        return {
+            "source": self.sun_feed.source,
+            "known": sun is not None,
+            "above_horizon": self.chain.sun_cam is not None,
+            "azimuth_deg": None if sun is None else sun.azimuth_deg,
+            "elevation_deg": None if sun is None else sun.elevation_deg,
+            "updated_unix_s": t if sun is not None else None,
+            "note": self.sun_feed.note,
+        }
+
     def _process(self, frame: Frame) -> None:
+        self._refresh_sun()
         t0 = self.clock()
         try:
             self._state, out = step(self._state, frame)
@@ -449,4 +511,5 @@ class Runtime:
             "uplink": None if self.uplink is None else self.uplink.status(),
             "recording_session": snap.recording_session,
             "uptime_s": self.clock() - self.started_s,
+            "sun": self.sun_status(),
         }

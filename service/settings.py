@@ -254,6 +254,16 @@ class ChainSettings(_Section):
             "protection level exceeds it, metres",
         ),
     ] = 40.0
+    sun: Annotated[
+        Literal["auto", "off"],
+        Field(
+            description="the sun's direction for the tip chord's sunlit near tip (used when "
+            "tip_chord_m > 0): 'auto' = the simulator's own sun with camera.source 'sim', "
+            "otherwise computed from the station file's camera position and the UTC clock "
+            "(refreshed every minute; unknown without a station_file); 'off' = never (the "
+            "chain then uses its constant seen fraction)",
+        ),
+    ] = "auto"
 
     @model_validator(mode="after")
     def _check_tip_chord(self) -> ChainSettings:

@@ -100,6 +100,7 @@ def build_router() -> APIRouter:
             worker_running=h["worker_running"],
             uptime_s=h["uptime_s"],
             last_error=h["last_error"],
+            sun=h.get("sun"),
         )
 
     @r.get("/api/station", response_model=schemas.StationInfo, responses=ERRORS, tags=["station"])

@@ -113,6 +113,11 @@ class Health(_Model):
     worker_running: bool
     uptime_s: float
     last_error: str | None
+    sun: dict[str, Any] | None = Field(
+        default=None,
+        description="the chain's sun (chain.sun): source simulator | clock | off | unknown, "
+        "known, above_horizon, azimuth_deg, elevation_deg, updated_unix_s, note",
+    )
 
 
 class StationInfo(_Model):

@@ -4,10 +4,15 @@
 MAVLink links) is closed on exit; the camera is opened and closed by the worker thread.
 With `camera.source: sim` the simulator's live camera supplies the intrinsics and the station
 (the embedded sample site), so `runway-tracker serve` needs no file at all.
+
+The sun (`chain.sun`, sun_feed): with the simulated camera the scenario's own lighting (the
+renderer's sun; the simulator has no calendar), otherwise the sun at the station file's
+camera position and the UTC wall clock (service.geometry.sun), which the Runtime refreshes.
 """
 
 from __future__ import annotations
 
+import datetime as dt
 import logging
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
@@ -21,8 +26,9 @@ from service.adapters.recorder import Recorder, RecordingReader, SessionPolicy
 from service.adapters.source import FrameSource
 from service.adapters.sources import open_source
 from service.errors import ConfigError
+from service.geometry.sun import SunDirection, sun_at, sun_direction
 from service.pipeline import ChainConfig
-from service.runtime import Runtime
+from service.runtime import Runtime, SunFeed
 from service.settings import Settings, default_station, source_kind
 from service.sim.live import SimulatedCamera
 from service.sim.scenario import make_scenario
@@ -48,6 +54,7 @@ class CameraSetup:
     pace_fps: float
     loop: bool
     kind: str
+    sim_sun: SunDirection | None = None  # the simulated camera's own sun
 
 
 def camera_setup(settings: Settings) -> CameraSetup:
@@ -63,7 +70,9 @@ def camera_setup(settings: Settings) -> CameraSetup:
         )
         if "wingspan_m" not in settings.chain.model_fields_set:
             wingspan = float(sim.scenario.wingspan_m)
-        return CameraSetup(lambda: sim, sim.intrinsics, station, wingspan, 0.0, True, kind)
+        lt = sim.scenario.lighting  # lit through the renderer's own pose, not a station file's
+        sun = sun_direction(sim.station.camera_pose, lt.sun_azimuth_deg, lt.sun_elevation_deg)
+        return CameraSetup(lambda: sim, sim.intrinsics, station, wingspan, 0.0, True, kind, sun)
     if cs.camera_file is None:
         raise ConfigError(
             f"field 'camera.camera_file': required for camera.source {cs.source!r} "
@@ -111,6 +120,23 @@ def live_source(settings: Settings, setup: CameraSetup) -> LiveSource:
     )
 
 
+def sun_feed(settings: Settings, setup: CameraSetup) -> SunFeed:
+    """Where the chain's sun comes from (settings `chain.sun`, see the module docstring)."""
+    if settings.chain.sun == "off":
+        return SunFeed("off", note="chain.sun is off")
+    if setup.kind == "sim" and setup.sim_sun is not None:
+        sim_sun = setup.sim_sun
+        return SunFeed("simulator", lambda _t_unix_s: sim_sun)
+    if settings.station_file is None:
+        return SunFeed("unknown", note="no station_file: the site is not surveyed")
+    pose = setup.station.camera_pose
+
+    def at(t_unix_s: float) -> SunDirection:
+        return sun_at(pose, dt.datetime.fromtimestamp(t_unix_s, dt.UTC))
+
+    return SunFeed("clock", at)
+
+
 @contextmanager
 def open_station(settings: Settings, setup: CameraSetup | None = None) -> Iterator[StationParts]:
     """Open the parts; `setup` (from camera_setup) avoids building the camera twice."""
@@ -144,6 +170,7 @@ def open_station(settings: Settings, setup: CameraSetup | None = None) -> Iterat
             session_policy=SessionPolicy(rs.end_after_s) if rs.auto_session else None,
             history_s=settings.server.history_s,
             stop_at_end=False,
+            sun=sun_feed(settings, setup),
         )
         try:
             yield StationParts(runtime, setup.station, setup.camera, setup.kind, reader)

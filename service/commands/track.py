@@ -1,5 +1,5 @@
 """`runway-tracker track VIDEO --camera CAMERA_FILE --wingspan METRES --out TRACK.csv [--smooth]`
-`[--search-every N]`.
+`[--search-every N]` `[--station STATION.yaml (--sun-az-el AZ,EL | --start-utc ISO8601)]`.
 
 Runs the core chain (service.pipeline) over a video file (or an image folder) and writes one
 CSV row per decoded frame. Columns:
@@ -11,6 +11,9 @@ CSV row per decoded frame. Columns:
 
 --search-every N searches the whole frame only every N-th frame while there is no track
 (service.pipeline.ChainConfig.search_every; default 1, every frame).
+
+--station with --sun-az-el or --start-utc gives the span model the sun's direction (the tip
+chord's sunlit near tip; service.commands.track_sun).
 
 --smooth (offline only) writes each track's RTS-smoothed positions instead of the causal
 filter's; the valid column stays the causal integrity monitor's decision.
@@ -39,6 +42,7 @@ from tqdm import tqdm
 
 from calibration.camera_file import CameraIntrinsics, load_camera
 from service.adapters.sources import ImageFolderSource, ReadAheadSource, VideoFileSource
+from service.commands.track_sun import VideoSun, add_sun_options, parse_sun, sun_summary
 from service.errors import InputError
 from service.pipeline import ChainConfig, initial_state, step
 from service.tracking.filter import ApproachFilter, smooth_outputs
@@ -130,6 +134,7 @@ def register(subparsers: Any) -> None:
         help="aircraft model: wing chord at the tips, which lengthens the seen span when the "
         "aircraft is yawed (default 0: not modelled)",
     )
+    add_sun_options(p)
     p.add_argument("--no-progress", action="store_true", help="never show the progress bar")
     p.set_defaults(func=run)
 
@@ -225,9 +230,10 @@ def run(args: argparse.Namespace) -> int:
     if search_every < 1:
         raise InputError(f"--search-every must be a whole number >= 1, got {search_every}")
     fin_arm_m, tip_chord_m = parse_aircraft(args.fin_arm_m, args.tip_chord_m, wingspan_m)
+    sun = parse_sun(args)
     cfg = ChainConfig(
         wingspan_m=wingspan_m, search_every=search_every, fin_arm_m=fin_arm_m,
-        tip_chord_m=tip_chord_m,
+        tip_chord_m=tip_chord_m, sun_cam=None if sun is None else sun.current.sun_cam,
     )  # fmt: skip
     cam = load_camera(args.camera)
     out_path = Path(args.out)
@@ -241,9 +247,11 @@ def run(args: argparse.Namespace) -> int:
         # Decode the next frames while the chain works on this one (two cores).
         with _open_out(out_path) as fh, ReadAheadSource(src) as ahead:
             stats = _track(
-                ahead, cam, cfg, fh, show=not args.no_progress, smooth=args.smooth,
+                ahead, cam, cfg, fh, show=not args.no_progress, smooth=args.smooth, sun=sun,
             )  # fmt: skip
     _summary(stats, src, out_path)
+    for line in sun_summary(sun):
+        print(line)
     return 0
 
 
@@ -255,6 +263,7 @@ def _track(
     *,
     show: bool,
     smooth: bool = False,
+    sun: VideoSun | None = None,
 ) -> dict[str, float]:
     writer = csv.writer(fh)
     writer.writerow(COLUMNS)
@@ -273,6 +282,8 @@ def _track(
     first_valid: float | None = None
     try:
         while (frame := src.read()) is not None:
+            if sun is not None:  # the sun at this frame's time (--start-utc)
+                state = sun.update(state, frame.t_capture_s)
             state, out = step(state, frame)
             if smooth:
                 held.append((out, state.track))
