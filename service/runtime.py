@@ -180,6 +180,7 @@ class Runtime:
         self.sun_feed = sun if sun is not None else SunFeed("off", note="no sun feed")
         self._sun: SunDirection | None = None
         self._sun_unix_s: float | None = None
+        self._sun_error: str | None = None
         self._setup_json = setup_json(station, camera, chain.wingspan_m)
         self._state: ChainState = initial_state(camera, chain)
         self._commands: queue.Queue[tuple[str, concurrent.futures.Future[dict[str, Any]]]] = (
@@ -369,16 +370,19 @@ class Runtime:
         if self._sun_unix_s is not None and abs(now - self._sun_unix_s) < feed.refresh_s:
             return
         self._sun_unix_s = now
+        sun: SunDirection | None = None
         try:
-            sun: SunDirection | None = feed.at(now)
+            sun = feed.at(now)
+            chain = dataclasses.replace(self.chain, sun_cam=None if sun is None else sun.sun_cam)
+            self._sun_error = None
         except Exception as exc:  # a failing feed is an unknown sun, never a dead station
             log.warning("sun direction failed: %s", exc)
-            sun = None
+            self._sun_error = f"sun direction failed: {exc}"
+            sun, chain = None, dataclasses.replace(self.chain, sun_cam=None)
         self._sun = sun
-        sun_cam = None if sun is None else sun.sun_cam
-        if sun_cam != self.chain.sun_cam:
-            self.chain = dataclasses.replace(self.chain, sun_cam=sun_cam)
-            self._state = dataclasses.replace(self._state, cfg=self.chain)
+        if chain.sun_cam != self.chain.sun_cam:
+            self.chain = chain
+            self._state = dataclasses.replace(self._state, cfg=chain)
 
     def sun_status(self) -> dict[str, Any]:
         """What the chain knows of the sun, for /api/health (any thread)."""
@@ -390,7 +394,7 @@ class Runtime:
             "azimuth_deg": None if sun is None else sun.azimuth_deg,
             "elevation_deg": None if sun is None else sun.elevation_deg,
             "updated_unix_s": t if sun is not None else None,
-            "note": self.sun_feed.note,
+            "note": self._sun_error or self.sun_feed.note,
         }
 
     def _process(self, frame: Frame) -> None:

@@ -217,5 +217,7 @@ def test_a_failing_sun_is_unknown_and_the_station_goes_on() -> None:
 
     src = _Frames(n=5, step_s=100.0)
     rt = _run(src, SunFeed("clock", at))
-    assert rt._state.cfg.sun_cam is None and rt.health()["sun"]["known"] is False
+    assert rt._state.cfg.sun_cam is None
+    sun = rt.health()["sun"]
+    assert sun["known"] is False and "no sun today" in sun["note"]
     assert rt.timing_stats()["frames"] == 5 and rt.timing_stats()["step_errors"] == 0
