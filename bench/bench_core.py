@@ -1,6 +1,7 @@
 """Per-frame cost of the core chain excluding decode, at 720p and 1080p, tracking vs searching.
 
     .venv/bin/python bench/bench_core.py [--frames N] [--renders DIR] [--start-range-m M]
+                                         [--size 720p|1080p]
 
 Renders the simulator's `approach` (1280x720) and `fhd-approach` (1920x1080) scenarios for N
 frames (default 240), decodes every frame into memory first, then times `step` alone:
@@ -13,7 +14,8 @@ time per step (less sensitive to other jobs on a shared machine; it includes Ope
 worker threads) and the 1-minute load average before and after (other jobs on a shared
 machine). Figures only; no assertion. --renders DIR keeps the renders in DIR and
 reuses them on the next run (same scenario, frames, start range and seed); --start-range-m
-starts the approach closer (the default, 3 km, is mostly acquisition of a ~10 px target).
+starts the approach closer (the default, 3 km, is mostly acquisition of a ~10 px target);
+--size runs one of the two videos only.
 """
 
 from __future__ import annotations
@@ -85,12 +87,15 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=240)
     ap.add_argument("--renders", type=Path, help="keep (and reuse) the renders in this folder")
     ap.add_argument("--start-range-m", type=float, help="range at the start of the approach")
+    ap.add_argument("--size", choices=("720p", "1080p"), help="only this video (default: both)")
     args = ap.parse_args()
     print(f"load average (1 min) {os.getloadavg()[0]:.2f} before")
     print(f"{'video':>10} {'mode':>10} {'frames':>7} {'median ms':>10} {'p99 ms':>8} {'cpu ms':>7}")
     with tempfile.TemporaryDirectory() as tmp:
         root = args.renders if args.renders is not None else Path(tmp)
         for scenario, label in (("approach", "720p"), ("fhd-approach", "1080p")):
+            if args.size is not None and label != args.size:
+                continue
             start = "" if args.start_range_m is None else f"-{args.start_range_m:g}m"
             d = root / f"{scenario}-{args.frames}{start}-seed1"
             _render(scenario, d, args.frames, args.start_range_m)

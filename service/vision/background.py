@@ -14,6 +14,7 @@ approach hardly moves in the image. Two measures keep the aircraft out of it:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import cv2
@@ -99,6 +100,28 @@ def init_background(gray: U8Array, median_px: int, k_sigma: float = 4.0) -> Back
     return BackgroundModel(mean, sigma, 0, gradient_magnitude(mean))
 
 
+def median_by_sort(values: npt.NDArray[np.floating]) -> float:
+    """The value of np.median(values) (all elements), from a full sort.
+
+    numpy's sort is vectorised (SIMD) and its partition is not: on the 57 600 float32 samples
+    of robust_noise_sigma a sort takes ~30 us, np.median's partition ~240 us. The middle
+    order statistics are the same values either way, and their mean is taken as np.median
+    takes it (in the array's own precision; a NaN anywhere gives NaN, an empty array NaN).
+    Only a zero median may come out with the other sign than np.median's (which sign numpy
+    gives depends on how its partition happens to order +0 and -0); callers here subtract
+    it and take the absolute value or a sum, where the sign of a zero does not show.
+    """
+    flat = np.sort(values, axis=None)
+    n = int(flat.size)
+    if n == 0 or np.isnan(flat[-1]):
+        return math.nan
+    k = n // 2
+    if n % 2:
+        return float(flat[k])
+    # np.median: mean of the two middle values, their sum rounded to the array's dtype.
+    return float(flat[k - 1 : k + 1].sum() / 2)
+
+
 def robust_noise_sigma(diff: F32Array, step: int = 4) -> float:
     """1-sigma noise of a difference image: median absolute deviation, then clipped RMS.
 
@@ -109,9 +132,9 @@ def robust_noise_sigma(diff: F32Array, step: int = 4) -> float:
     sample = diff[::step, ::step]
     if sample.size < 16:
         sample = diff
-    med = float(np.median(sample))
+    med = median_by_sort(sample)
     dev = np.abs(sample - med)
-    sigma = max(float(MAD_TO_SIGMA * np.median(dev)), 0.25)
+    sigma = max(float(MAD_TO_SIGMA * median_by_sort(dev)), 0.25)
     for _ in range(2):
         inl = dev[dev < 3.0 * sigma]
         if inl.size < 16:

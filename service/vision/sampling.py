@@ -3,6 +3,10 @@
 
 from __future__ import annotations
 
+import bisect
+import functools
+import math
+
 import cv2
 import numpy as np
 import numpy.typing as npt
@@ -36,3 +40,30 @@ def sample_grid(
     my = (grid_uv[..., 1] - oy).astype(np.float32)
     out = cv2.remap(diff, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
     return np.asarray(out, dtype=np.float32)
+
+
+@functools.lru_cache(maxsize=512)
+def steps(start: float, stop: float, step: float) -> tuple[FloatArray, tuple[float, ...]]:
+    """np.arange(start, stop, step) (float64), read-only and cached, with its values as a
+    tuple of floats.
+
+    The tip measurements build the same few sample axes (s along the wing, t across it)
+    several times a frame; the tuple lets `between` find a stretch of them without a
+    numpy call.
+    """
+    a = np.arange(start, stop, step, dtype=np.float64)
+    a.setflags(write=False)
+    return a, tuple(a.tolist())
+
+
+def between(
+    values: tuple[float, ...], lo: float, hi: float, *, hi_closed: bool = True
+) -> tuple[int, int]:
+    """(i0, i1) with values[i0:i1] the elements v of the ascending values with lo <= v <= hi
+    (v < hi when not hi_closed): the same elements, in the same order, as the boolean mask
+    (a >= lo) & (a <= hi) of their array a. (0, 0) when a bound is NaN (so is the mask)."""
+    if math.isnan(lo) or math.isnan(hi):
+        return 0, 0
+    i0 = bisect.bisect_left(values, lo)
+    i1 = bisect.bisect_right(values, hi) if hi_closed else bisect.bisect_left(values, hi)
+    return i0, max(i0, i1)

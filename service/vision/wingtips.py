@@ -26,6 +26,7 @@ no longer enter. A pass that cannot be taken keeps the previous estimate.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -33,8 +34,8 @@ import numpy as np
 import numpy.typing as npt
 
 from service.tracking.output import WingspanMeasurement
-from service.vision.background import F32Array
-from service.vision.sampling import sample_grid
+from service.vision.background import F32Array, median_by_sort
+from service.vision.sampling import between, sample_grid, steps
 from service.vision.small_stats import line_fit, median_small
 from service.vision.target import Candidate
 
@@ -123,73 +124,74 @@ def refine_tip(
     normal = np.array([-outward[1], outward[0]])
     # Half-pixel steps: a unit-step sum of bilinear samples on a rotated grid is not the
     # integral of the image (errors of ~0.1 px at some bank angles); half steps cut that.
-    s = np.arange(-inner_px, OUTER_SAMPLES + STEP_PX / 2, STEP_PX, dtype=np.float64)
+    # s_v: the same positions as floats; stretches of s are found in it (`between`), as
+    # slices that hold the elements a mask of s would select (speed: ~30 small numpy calls
+    # a tip fewer, the same results bit for bit).
+    s, s_v = steps(-inner_px, OUTER_SAMPLES + STEP_PX / 2, STEP_PX)
     # The window reaches BASE_GAP_PX + BASE_WIDTH_PX beyond the wing on either side: those
     # samples give the baseline (BASE_GAP_PX).
-    reach = half_width_px + BASE_GAP_PX + BASE_WIDTH_PX
-    t = np.arange(-reach, reach + STEP_PX / 2, STEP_PX, dtype=np.float64)
+    t, side, (b0, b1) = _cross_axis(half_width_px)
     grid = (
         crude_uv[None, None, :]
         + s[:, None, None] * outward[None, None, :]
         + t[None, :, None] * normal[None, None, :]
     )  # (n_s, n_t, 2)
     patch = sample_grid(diff, origin_xy, grid).astype(np.float64)  # (n_s, n_t)
-    side = np.abs(t) >= half_width_px + BASE_GAP_PX - 1e-9
-    inband = np.abs(t) <= half_width_px + 1e-9
-    baseline = float(np.median(patch[:, side]))  # ~1000 samples: numpy is the faster here
-    patch = patch[:, inband] - baseline
-    t = t[inband]
-    plateau_idx = s <= INNER_START - 1
-    sign = 1.0 if patch[plateau_idx].sum() >= 0 else -1.0
+    baseline = median_by_sort(patch[:, side])  # ~1000 samples: numpy's sort is the faster
+    patch = patch[:, b0:b1] - baseline
+    t = t[b0:b1]
+    n_plat0 = between(s_v, -math.inf, INNER_START - 1)[1]  # s[:n_plat0]: s <= INNER_START - 1
+    sign = 1.0 if patch[:n_plat0].sum() >= 0 else -1.0
     # Uniform weights across the window: the wing's cross-section changes towards the tip
     # (dihedral moves it, taper thins it), so no fixed cross profile may be assumed.
     profile = sign * patch.sum(axis=1) * STEP_PX  # (n_s,) grey levels x pixels
     n_t = len(t)
     sigma_n_row = noise_sigma * math.sqrt(n_t * STEP_PX)  # noise of one profile value
-    ps, pv = s[plateau_idx], profile[plateau_idx]
+    ps, pv = s[:n_plat0], profile[:n_plat0]
     _, plateau0 = _edge_from_area(ps, pv, 0.0, 0.0)
     if not plateau0 > 0:
         return None
     # First estimate: the area method over the whole tail, started where the profile is
     # still on the plateau (walking out from the inner end while it stays above 85 %).
+    prof_v = profile.tolist()
     i = 0
-    while s[i + 1] <= INNER_START and profile[i + 1] >= SKIRT_FRACTION * plateau0:
+    while s_v[i + 1] <= INNER_START and prof_v[i + 1] >= SKIRT_FRACTION * plateau0:
         i += 1
-    tail0 = s >= float(s[i]) - 1e-9
-    s0 = float(s[i]) - 0.5 * STEP_PX
-    s_tip, plateau = _edge_from_area(ps, pv, s0, STEP_PX * float(profile[tail0].sum()))
+    i_tail = between(s_v, s_v[i] - 1e-9, math.inf)[0]  # s[i_tail:]: s >= s[i] - 1e-9
+    s0 = s_v[i] - 0.5 * STEP_PX
+    s_tip, plateau = _edge_from_area(ps, pv, s0, STEP_PX * float(profile[i_tail:].sum()))
     if not (math.isfinite(s_tip) and plateau > 0):
         return None
-    n_tail, n_plat = int(tail0.sum()), len(ps)
+    n_tail, n_plat = len(s_v) - i_tail, len(ps)
     for _ in range(EDGE_PASSES):
         # Area method over a short window around the edge: the blur skirt fits inside it,
         # and the noise of far tail samples (and the wing's taper far inside) stays out.
         lo = s_tip - TAIL_INNER_PX
         hi = s_tip + TAIL_OUTER_PX
-        tail = (s >= lo - 1e-9) & (s <= hi + 1e-9)
-        plat = (s < lo - 1e-9) & (s >= lo - PLATEAU_PX - 1e-9)
-        if int(tail.sum()) < 2 or int(plat.sum()) < 3:
+        a0, a1 = between(s_v, lo - 1e-9, hi + 1e-9)  # the tail
+        p0, p1 = between(s_v, lo - PLATEAU_PX - 1e-9, lo - 1e-9, hi_closed=False)  # plateau
+        if a1 - a0 < 2 or p1 - p0 < 3:
             break
-        p_new = median_small(profile[plat])
+        p_new = median_small(profile[p0:p1])
         if not p_new > 0:
             break
-        first = float(s[tail][0])
+        first = s_v[a0]
         start = first - 0.5 * STEP_PX
-        area = STEP_PX * float(profile[tail].sum())
+        area = STEP_PX * float(profile[a0:a1].sum())
         e_new = start + area / p_new
         if TAPER_WINDOW_PX > 0:
-            e_new = _taper_edge(s, profile, start, area, e_new)
+            e_new = _taper_edge(s, profile, start, area, e_new, s_v)
         if not -inner_px <= e_new <= OUTER_SAMPLES + 0.5:
             break
         s_tip, plateau, s0 = e_new, p_new, first - 0.5 * STEP_PX
-        n_tail, n_plat = int(tail.sum()), int(plat.sum())
+        n_tail, n_plat = a1 - a0, p1 - p0
     snr = plateau / max(sigma_n_row, 1e-6)
     if not math.isfinite(s_tip) or plateau <= 0 or snr < 1.5 or n_tail == 0:
         return None
     # Beyond the sampled stretch the estimate means nothing; the next iteration re-centres.
-    s_tip = float(np.clip(s_tip, -inner_px, OUTER_SAMPLES + 0.5))
-    near = (s >= INNER_START - 2) & (s <= 0)
-    g = np.clip(sign * patch[near].sum(axis=0), 0.0, None)
+    s_tip = min(max(s_tip, float(-inner_px)), OUTER_SAMPLES + 0.5)
+    n0, n1 = between(s_v, INNER_START - 2, 0.0)
+    g = np.clip(sign * patch[n0:n1].sum(axis=0), 0.0, None)
     t_c = float((g * t).sum() / g.sum()) if g.sum() > 0 else 0.0
     sigma_s = sigma_n_row * math.sqrt(n_tail * STEP_PX) / plateau
     # The plateau is noisy too: its relative error scales the integrated distance.
@@ -199,8 +201,25 @@ def refine_tip(
     return TipEstimate(np.asarray(uv, dtype=np.float64), float(sigma_s), float(snr))
 
 
-def _taper_edge(
-    s: FloatArray, profile: FloatArray, start: float, area: float, flat_edge: float
+@functools.lru_cache(maxsize=64)
+def _cross_axis(half_width_px: int) -> tuple[FloatArray, npt.NDArray[np.bool_], tuple[int, int]]:
+    """The across-wing axis t of a tip window (read-only), the mask of its baseline samples
+    (|t| >= half_width_px + BASE_GAP_PX) and (i0, i1) with t[i0:i1] its band
+    (|t| <= half_width_px)."""
+    reach = half_width_px + BASE_GAP_PX + BASE_WIDTH_PX
+    t, t_v = steps(-reach, reach + STEP_PX / 2, STEP_PX)
+    side = np.abs(t) >= half_width_px + BASE_GAP_PX - 1e-9
+    side.setflags(write=False)
+    return t, side, between(t_v, -half_width_px - 1e-9, half_width_px + 1e-9)
+
+
+def _taper_edge(  # noqa: PLR0917 - the area method's inputs in its order
+    s: FloatArray,
+    profile: FloatArray,
+    start: float,
+    area: float,
+    flat_edge: float,
+    s_values: tuple[float, ...] | None = None,
 ) -> float:
     """Edge of a tapering wing: the area method with the plateau a line, not a constant.
 
@@ -214,12 +233,14 @@ def _taper_edge(
 
     The slope only counts when it falls outward, by no more than TAPER_MAX_FALL of p0 over
     the window; otherwise (or when the line is not above zero) the flat edge is kept.
+    s_values: s as floats (ascending), when the caller has them.
     """
-    win = (s < start) & (s >= start - TAPER_WINDOW_PX - 1e-9)
-    if int(win.sum()) < 4:
+    sv = tuple(s.tolist()) if s_values is None else s_values
+    w0, w1 = between(sv, start - TAPER_WINDOW_PX - 1e-9, start, hi_closed=False)
+    if w1 - w0 < 4:
         return flat_edge
-    x = s[win] - start
-    b, p0 = line_fit(x, profile[win])
+    x = s[w0:w1] - start
+    b, p0 = line_fit(x, profile[w0:w1])
     if not (p0 > 0 and b < 0):
         return flat_edge
     b = max(b, -TAPER_MAX_FALL * p0 / TAPER_WINDOW_PX)
@@ -271,26 +292,27 @@ def _profile_half_width(  # noqa: PLR0917 - the patch, the tip and its frame
     wider than the mask's.
     """
     normal = np.array([-outward[1], outward[0]])
-    s = np.arange(-inner_px, -2 + STEP_PX / 2, STEP_PX, dtype=np.float64)
-    t = np.arange(-mask_half_px, mask_half_px + STEP_PX / 2, STEP_PX, dtype=np.float64)
+    s, _ = steps(-inner_px, -2 + STEP_PX / 2, STEP_PX)
+    t, t_v = steps(-mask_half_px, mask_half_px + STEP_PX / 2, STEP_PX)
     grid = (
         tip[None, None, :]
         + s[:, None, None] * outward[None, None, :]
         + t[None, :, None] * normal[None, None, :]
     )  # (n_s, n_t, 2)
     g = sample_grid(diff, origin_xy, grid).astype(np.float64).sum(axis=0)  # (n_t,)
-    core = np.abs(t) <= CROSS_CORE_PX
-    g = g * (1.0 if g[core].sum() >= 0 else -1.0)
-    i_pk = int(np.argmax(np.where(core, g, -np.inf)))
-    peak = float(g[i_pk])
+    c0, c1 = between(t_v, -CROSS_CORE_PX, CROSS_CORE_PX)  # the core: |t| <= CROSS_CORE_PX
+    g = g * (1.0 if g[c0:c1].sum() >= 0 else -1.0)
+    i_pk = c0 + int(np.argmax(g[c0:c1]))  # the first maximum within the core
+    g_v = g.tolist()
+    peak = g_v[i_pk]
     if not peak > 0:
         return mask_half_px
     lo = hi = i_pk
-    while lo > 0 and g[lo - 1] > CROSS_FRACTION * peak:
+    while lo > 0 and g_v[lo - 1] > CROSS_FRACTION * peak:
         lo -= 1
-    while hi < len(t) - 1 and g[hi + 1] > CROSS_FRACTION * peak:
+    while hi < len(g_v) - 1 and g_v[hi + 1] > CROSS_FRACTION * peak:
         hi += 1
-    extent = max(abs(float(t[lo])), abs(float(t[hi])))
+    extent = max(abs(t_v[lo]), abs(t_v[hi]))
     return int(min(mask_half_px, max(3, math.ceil(extent + CROSS_MARGIN_PX))))
 
 

@@ -1,11 +1,18 @@
 """sample_grid: bilinear samples of a window at frame positions; the two-channel map it
-hands cv2.remap gives the same samples, bit for bit, as two one-channel maps."""
+hands cv2.remap gives the same samples, bit for bit, as two one-channel maps. steps /
+between: the cached sample axes and the stretches of them a mask would select."""
+
+import math
 
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
-from service.vision.sampling import sample_grid
+from service.vision.sampling import between, sample_grid, steps
+
+STEP = 0.5
 
 
 def _two_maps(diff: np.ndarray, origin_xy: tuple[int, int], grid: np.ndarray) -> np.ndarray:
@@ -44,3 +51,37 @@ def test_bilinear_values_at_known_positions(uv: tuple[float, float], expected: f
     assert sample_grid(diff, (10, 20), grid)[0, 0] == pytest.approx(expected, abs=1e-3)
     # a flat (n, 2) grid takes the two-map path: the same value
     assert sample_grid(diff, (10, 20), grid[0])[0] == pytest.approx(expected, abs=1e-3)
+
+
+@given(
+    st.integers(-40, 0),
+    st.floats(-50.0, 50.0, allow_nan=False),
+    st.floats(-50.0, 50.0, allow_nan=False),
+    st.booleans(),
+)
+def test_between_selects_what_the_mask_selects(
+    start: int, lo: float, hi: float, hi_closed: bool
+) -> None:
+    a, values = steps(start, 3.0 + STEP / 2, STEP)
+    assert np.array_equal(a, np.arange(start, 3.0 + STEP / 2, STEP, dtype=np.float64))
+    assert values == tuple(a.tolist())
+    mask = (a >= lo) & ((a <= hi) if hi_closed else (a < hi))
+    i0, i1 = between(values, lo, hi, hi_closed=hi_closed)
+    assert np.array_equal(a[i0:i1], a[mask])
+
+
+@pytest.mark.parametrize(
+    ("lo", "hi"),
+    [(math.nan, 1.0), (0.0, math.nan), (-math.inf, -3.0), (-2.0 - 1e-9, math.inf)],
+    ids=["nan-lo", "nan-hi", "open-below", "open-above"],
+)
+def test_between_with_nan_or_infinite_bounds(lo: float, hi: float) -> None:
+    a, values = steps(-8, 3.25, STEP)
+    i0, i1 = between(values, lo, hi)
+    assert np.array_equal(a[i0:i1], a[(a >= lo) & (a <= hi)])
+
+
+def test_steps_are_read_only() -> None:
+    a, _ = steps(-4, 3.25, STEP)
+    with pytest.raises(ValueError, match="read-only"):
+        a[0] = 1.0
