@@ -38,6 +38,9 @@ SIDECAR_NAME = "timestamps.csv"
 LIVE_TIMEOUT_MS = 5000
 
 
+U8Image = np.ndarray[tuple[int, ...], np.dtype[np.uint8]]
+
+
 def _u8(image: object) -> np.ndarray[tuple[int, ...], np.dtype[np.uint8]] | None:
     if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.size == 0:
         return None
@@ -351,7 +354,12 @@ class ReadAheadSource:
     current one (OpenCV's decoder releases the GIL, so decode and the core overlap on two
     cores).
 
-    Frames come out exactly as the wrapped source gives them, in order; its end (None) and
+    convert: applied to each image in the thread (for example the chain's own BGR -> grey
+    conversion, which then leaves the caller's thread: each frame's image is a pure function
+    of the decoded one, so what comes out never depends on timing).
+
+    Frames come out exactly as the wrapped source gives them (their images converted), in
+    order; its end (None) and
     any exception it raises reach the caller after the frames decoded before them. The
     wrapped source is only read from the thread once this object exists: ask it for
     size_wh and the like before. corrupt_frames / missing_frames are final once read()
@@ -359,8 +367,14 @@ class ReadAheadSource:
     close the wrapped source (its own context manager does).
     """
 
-    def __init__(self, src: _FiniteSource, depth: int = READ_AHEAD_FRAMES) -> None:
+    def __init__(
+        self,
+        src: _FiniteSource,
+        depth: int = READ_AHEAD_FRAMES,
+        convert: Callable[[U8Image], U8Image] | None = None,
+    ) -> None:
         self._src = src
+        self._convert = convert
         self._queue: queue.Queue[Frame | BaseException | None] = queue.Queue(max(1, depth))
         self._stop = threading.Event()
         self._finished = False
@@ -388,6 +402,8 @@ class ReadAheadSource:
         try:
             while not self._stop.is_set():
                 item = self._src.read()
+                if item is not None and self._convert is not None:
+                    item = Frame(self._convert(item.image), item.t_capture_s, item.seq)
                 if not self._put(item) or item is None:
                     return
         except BaseException as exc:  # handed to the consumer, raised there

@@ -16,7 +16,10 @@ CSV row per decoded frame. Columns:
 filter's; the valid column stays the causal integrity monitor's decision.
 
 Frames are decoded a few frames ahead in a thread (service.adapters.sources.ReadAheadSource),
-in order; the chain itself runs in the main thread.
+in order, and converted to grey there (the chain's own service.vision.background.to_gray,
+bit for bit what the chain would compute; the chain reads grey only, and its frozen-frame
+guard then compares grey images: a repeated colour image is a repeated grey one). The chain
+itself runs in the main thread.
 
 Exit 0 when done; bad input (missing or unreadable video, malformed camera file, wingspan not
 a positive number, camera image size different from the video's, unwritable output) raises
@@ -44,6 +47,7 @@ from service.pipeline import ChainConfig, initial_state, step
 from service.tracking.filter import ApproachFilter, smooth_outputs
 from service.tracking.output import TrackOutput
 from service.tracking.tracker import TrackState
+from service.vision.background import to_gray
 
 COLUMNS = (
     "frame",
@@ -239,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
                 f"camera file {args.camera} is for {w}x{h} images but the video is {vw}x{vh}"
             )
         # Decode the next frames while the chain works on this one (two cores).
-        with _open_out(out_path) as fh, ReadAheadSource(src) as ahead:
+        with _open_out(out_path) as fh, ReadAheadSource(src, convert=to_gray) as ahead:
             stats = _track(
                 ahead, cam, cfg, fh, show=not args.no_progress, smooth=args.smooth,
             )  # fmt: skip

@@ -8,6 +8,7 @@ differs from camera to camera. The aircraft may be darker or brighter than the s
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -68,7 +69,12 @@ def foreground_mask(  # noqa: PLR0917 - the thresholds read best in this order
         absd = cv2.absdiff(diff, cv2.blur(diff, (k, k), borderType=cv2.BORDER_REFLECT))
     else:
         absd = np.abs(diff)
-    if edge is not None and shake_px > 0:
+    if edge is not None and shake_px > 0 and math.frexp(shake_px)[0] == 0.5:
+        # shake_px a power of two (the default 0.5): shake_px * edge is exact, so the fused
+        # multiply-add of scaleAdd rounds once, where multiply-then-subtract rounds once too
+        # (the same value), in one pass instead of two.
+        absd = cv2.scaleAdd(edge, -float(shake_px), absd)
+    elif edge is not None and shake_px > 0:
         absd = cv2.subtract(absd, cv2.multiply(edge, np.full(1, np.float32(shake_px), np.float64)))
     # Compared in float32, as numpy compares a float32 array with a Python float.
     raw = cv2.compare(absd, np.full(1, np.float32(thr), np.float64), cv2.CMP_GT)

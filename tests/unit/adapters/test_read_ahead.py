@@ -11,6 +11,7 @@ import pytest
 from service.adapters.sources import ReadAheadSource, VideoFileSource
 from service.errors import InputError
 from service.frame import Frame
+from service.vision.background import to_gray
 
 W, H, FPS, N = 96, 64, 25.0, 40
 
@@ -107,3 +108,24 @@ def test_close_before_the_end_stops_the_thread() -> None:
     assert ahead.read() is None
     # The thread stopped at the full queue: it read at most depth + 2 frames.
     assert fake.i <= 1 + 2 + 1
+
+
+def test_convert_runs_in_the_thread_and_gives_the_converted_frames(tmp_path: Path) -> None:
+    p = _write(tmp_path / "v.mp4", "mp4v")
+    with VideoFileSource(p) as src:
+        direct = _drain(src)
+    threads: set[str] = set()
+
+    def grey(image: np.ndarray) -> np.ndarray:
+        threads.add(threading.current_thread().name)
+        return to_gray(image)
+
+    with VideoFileSource(p) as src, ReadAheadSource(src, 2, convert=grey) as ahead:
+        frames = _drain(ahead)
+    assert threads == {"read-ahead"}
+    assert [(f.seq, f.t_capture_s) for f in frames] == [(f.seq, f.t_capture_s) for f in direct]
+    for a, b in zip(frames, direct, strict=True):
+        assert a.image.shape == (H, W)
+        # Bit for bit the chain's own conversion of the colour frame (and of any crop of it).
+        assert np.array_equal(a.image, to_gray(b.image))
+        assert np.array_equal(a.image[5:40, 7:61], to_gray(b.image[5:40, 7:61]))

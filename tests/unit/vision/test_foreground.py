@@ -31,9 +31,10 @@ def _reference_mask(
 
 @pytest.mark.parametrize(
     ("highpass_px", "shake_px"),
-    [(0, 0.0), (31, 0.0), (31, 0.5), (5, 0.37), (0, 1.3)],
-    ids=["plain", "highpass", "highpass+shake", "small-box+odd-shake", "shake-only"],
-)
+    [(0, 0.0), (31, 0.0), (31, 0.5), (5, 0.37), (0, 1.3), (5, 0.25), (0, 2.0)],
+    ids=["plain", "highpass", "highpass+shake", "small-box+odd-shake", "shake-only",
+         "small-box+quarter-shake", "double-shake-only"],
+)  # fmt: skip
 def test_mask_equals_the_numpy_expression(highpass_px: int, shake_px: float) -> None:
     rng = np.random.default_rng(highpass_px + int(10 * shake_px))
     for _ in range(25):
@@ -58,3 +59,16 @@ def test_threshold_is_compared_like_numpy_at_a_pixel_value() -> None:
         got = foreground_mask(diff, 1.0, 0.0, thr).mask
         want = _reference_mask(diff, 1.0, 0.0, thr, None, 0.0, 0)
         assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("shake_px", [0.125, 0.5, 1.0, 4.0])
+def test_fused_shake_term_is_the_numpy_expression_bit_for_bit(shake_px: float) -> None:
+    # foreground_mask takes |...| - shake_px * edge in one cv2.scaleAdd pass for a power of
+    # two shake_px: the product is exact, so a fused multiply-add rounds as numpy does.
+    rng = np.random.default_rng(int(8 * shake_px))
+    absd = np.abs(rng.normal(0.0, 3.0, (97, 203))).astype(np.float32)
+    edge = np.abs(rng.normal(0.0, 5.0, (97, 203))).astype(np.float32)
+    edge[rng.random(edge.shape) < 0.3] = 0.0
+    got = cv2.scaleAdd(edge, -shake_px, absd)
+    want = absd - np.float32(shake_px) * edge
+    assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
