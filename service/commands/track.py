@@ -19,7 +19,10 @@ Frames are decoded a few frames ahead in a thread (service.adapters.sources.Read
 in order, and converted to grey there (the chain's own service.vision.background.to_gray,
 bit for bit what the chain would compute; the chain reads grey only, and its frozen-frame
 guard then compares grey images: a repeated colour image is a repeated grey one). The chain
-itself runs in the main thread.
+itself runs in the main thread, with OpenCV's own worker threads off (CV_THREADS): its
+OpenCV calls work on one 720p frame or less, where handing rows to a second worker costs
+more than it saves while the decoder keeps the other core busy (same CSVs;
+bench/bench_track.py).
 
 Exit 0 when done; bad input (missing or unreadable video, malformed camera file, wingspan not
 a positive number, camera image size different from the video's, unwritable output) raises
@@ -38,6 +41,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TextIO
 
+import cv2
 from tqdm import tqdm
 
 from calibration.camera_file import CameraIntrinsics, load_camera
@@ -78,6 +82,9 @@ COLUMNS = (
     "tip_r_u",
     "tip_r_v",
 )
+
+# OpenCV worker threads for the chain (1: its calls run in the calling thread, see above).
+CV_THREADS = 1
 
 
 def register(subparsers: Any) -> None:
@@ -235,6 +242,7 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     cam = load_camera(args.camera)
     out_path = Path(args.out)
+    cv2.setNumThreads(CV_THREADS)
     with _open_video(str(args.video), args.fps) as src:
         if cam.image_size_wh != src.size_wh:
             w, h = cam.image_size_wh
