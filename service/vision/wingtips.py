@@ -159,8 +159,9 @@ def refine_tip(
         i += 1
     i_tail = between(s_v, s_v[i] - 1e-9, math.inf)[0]  # s[i_tail:]: s >= s[i] - 1e-9
     s0 = s_v[i] - 0.5 * STEP_PX
-    s_tip, plateau = _edge_from_area(ps, pv, s0, STEP_PX * float(profile[i_tail:].sum()))
-    if not (math.isfinite(s_tip) and plateau > 0):
+    # _edge_from_area(ps, pv, s0, area), whose plateau is plateau0 (the same samples).
+    s_tip, plateau = s0 + STEP_PX * float(profile[i_tail:].sum()) / plateau0, plateau0
+    if not math.isfinite(s_tip):
         return None
     n_tail, n_plat = len(s_v) - i_tail, len(ps)
     for _ in range(EDGE_PASSES):
@@ -417,7 +418,7 @@ def measure_wingtips(
         if n_e < 1.0:
             return None
         axis = e / n_e
-        inner = int(np.clip(round(0.25 * n_e), 4, 40))
+        inner = min(max(round(0.25 * n_e), 4), 40)
         left = refine_tip(
             diff,
             origin_xy,
