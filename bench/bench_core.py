@@ -1,7 +1,7 @@
 """Per-frame cost of the core chain excluding decode, at 720p and 1080p, tracking vs searching.
 
     .venv/bin/python bench/bench_core.py [--frames N] [--renders DIR] [--start-range-m M]
-                                         [--size 720p|1080p]
+                                         [--size 720p|1080p] [--cv-threads N]
 
 Renders the simulator's `approach` (1280x720) and `fhd-approach` (1920x1080) scenarios for N
 frames (default 240), decodes every frame into memory first, then times `step` alone:
@@ -15,7 +15,8 @@ worker threads) and the 1-minute load average before and after (other jobs on a 
 machine). Figures only; no assertion. --renders DIR keeps the renders in DIR and
 reuses them on the next run (same scenario, frames, start range and seed); --start-range-m
 starts the approach closer (the default, 3 km, is mostly acquisition of a ~10 px target);
---size runs one of the two videos only.
+--size runs one of the two videos only; --cv-threads sets OpenCV's worker threads (default:
+what `track` sets, service.commands.track.CV_THREADS; -1: OpenCV's own default).
 """
 
 from __future__ import annotations
@@ -29,10 +30,12 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from calibration.camera_file import load_camera
 from service.adapters.sources import VideoFileSource
+from service.commands.track import CV_THREADS
 from service.frame import Frame
 from service.pipeline import ChainConfig, initial_state, step
 
@@ -88,7 +91,10 @@ def main() -> int:
     ap.add_argument("--renders", type=Path, help="keep (and reuse) the renders in this folder")
     ap.add_argument("--start-range-m", type=float, help="range at the start of the approach")
     ap.add_argument("--size", choices=("720p", "1080p"), help="only this video (default: both)")
+    ap.add_argument("--cv-threads", type=int, default=CV_THREADS, help="cv2.setNumThreads(N)")
     args = ap.parse_args()
+    cv2.setNumThreads(args.cv_threads)
+    print(f"OpenCV threads {cv2.getNumThreads()}")
     print(f"load average (1 min) {os.getloadavg()[0]:.2f} before")
     print(f"{'video':>10} {'mode':>10} {'frames':>7} {'median ms':>10} {'p99 ms':>8} {'cpu ms':>7}")
     with tempfile.TemporaryDirectory() as tmp:
