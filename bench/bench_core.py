@@ -16,7 +16,8 @@ machine). Figures only; no assertion. --renders DIR keeps the renders in DIR and
 reuses them on the next run (same scenario, frames, start range and seed); --start-range-m
 starts the approach closer (the default, 3 km, is mostly acquisition of a ~10 px target);
 --size runs one of the two videos only; --cv-threads sets OpenCV's worker threads (default:
-what `track` sets, service.commands.track.CV_THREADS; -1: OpenCV's own default).
+what `track` sets, service.commands.track.CV_THREADS; -1: OpenCV's own default); like
+`track`, it keeps freed frame-sized arrays for reuse (retain_freed_memory).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ import numpy as np
 
 from calibration.camera_file import load_camera
 from service.adapters.sources import VideoFileSource
-from service.commands.track import CV_THREADS
+from service.commands.track import CV_THREADS, retain_freed_memory
 from service.frame import Frame
 from service.pipeline import ChainConfig, initial_state, step
 
@@ -94,7 +95,8 @@ def main() -> int:
     ap.add_argument("--cv-threads", type=int, default=CV_THREADS, help="cv2.setNumThreads(N)")
     args = ap.parse_args()
     cv2.setNumThreads(args.cv_threads)
-    print(f"OpenCV threads {cv2.getNumThreads()}")
+    kept = retain_freed_memory()  # as track does
+    print(f"OpenCV threads {cv2.getNumThreads()}, freed memory kept (glibc): {kept}")
     print(f"load average (1 min) {os.getloadavg()[0]:.2f} before")
     print(f"{'video':>10} {'mode':>10} {'frames':>7} {'median ms':>10} {'p99 ms':>8} {'cpu ms':>7}")
     with tempfile.TemporaryDirectory() as tmp:

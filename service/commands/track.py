@@ -19,10 +19,10 @@ Frames are decoded a few frames ahead in a thread (service.adapters.sources.Read
 in order, and converted to grey there (the chain's own service.vision.background.to_gray,
 bit for bit what the chain would compute; the chain reads grey only, and its frozen-frame
 guard then compares grey images: a repeated colour image is a repeated grey one). The chain
-itself runs in the main thread, with OpenCV's own worker threads off (CV_THREADS): its
-OpenCV calls work on one 720p frame or less, where handing rows to a second worker costs
-more than it saves while the decoder keeps the other core busy (same CSVs;
-bench/bench_track.py).
+itself runs in the main thread, its freed frame-sized arrays kept for reuse
+(retain_freed_memory), with OpenCV's own worker threads off (CV_THREADS): its OpenCV calls
+work on one 720p frame or less, where handing rows to a second worker costs more than it
+saves while the decoder keeps the other core busy (same CSVs; bench/bench_track.py).
 
 Exit 0 when done; bad input (missing or unreadable video, malformed camera file, wingspan not
 a positive number, camera image size different from the video's, unwritable output) raises
@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import ctypes
 import math
 import sys
 import time
@@ -85,6 +86,34 @@ COLUMNS = (
 
 # OpenCV worker threads for the chain (1: its calls run in the calling thread, see above).
 CV_THREADS = 1
+# glibc malloc (mallopt): blocks from this size are mapped on their own, and free memory at
+# the top of the heap is given back to the system beyond this much (see retain_freed_memory).
+MMAP_THRESHOLD_BYTES = 32 << 20  # glibc's largest allowed value on 64-bit systems
+TRIM_THRESHOLD_BYTES = 512 << 20
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_THRESHOLD = -3
+
+
+def retain_freed_memory() -> bool:
+    """Keep the chain's freed full-frame arrays in the heap for the next frame (glibc only;
+    False elsewhere, nothing changed).
+
+    Each step allocates and frees a few full-frame float32 arrays (3.7 MB at 720p). With
+    glibc's default, adaptive thresholds they are mapped and unmapped, or the heap grows and
+    is trimmed, frame after frame: every page of each is faulted in and zeroed again by the
+    kernel (measured: 457 000 page faults and 0.67 s of system time on a 240-frame 720p
+    search clip; 25 000 and 0.08 s with these thresholds, 15 % less wall time). Only where
+    memory comes from changes, never what is computed.
+    """
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    mallopt.restype = ctypes.c_int
+    ok_mmap = mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+    ok_trim = mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
+    return bool(ok_mmap and ok_trim)
 
 
 def register(subparsers: Any) -> None:
@@ -243,6 +272,7 @@ def run(args: argparse.Namespace) -> int:
     cam = load_camera(args.camera)
     out_path = Path(args.out)
     cv2.setNumThreads(CV_THREADS)
+    retain_freed_memory()
     with _open_video(str(args.video), args.fps) as src:
         if cam.image_size_wh != src.size_wh:
             w, h = cam.image_size_wh
