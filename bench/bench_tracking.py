@@ -1,7 +1,7 @@
 """Issue 4's table: the approach filter + integrity monitor against paper B, by band.
 
     .venv/bin/python bench/bench_tracking.py [--work DIR] [--only approach,crab20] [--replay]
-        [--codec mp4v|mjpeg|h264|h265|ffv1 [--bitrate-mbps X]]
+        [--codec mp4v|mjpeg|h264|h265|ffv1 [--bitrate-mbps X]] [--seed N]
 
 Renders each scenario once into WORK/<name> (kept between runs; a different scenario
 definition re-renders), runs the whole chain (service.pipeline) with `ApproachFilter` as the
@@ -90,9 +90,11 @@ class Run:
     extra: dict[str, float] = field(default_factory=dict)
 
 
-def _render(work: Path, name: str, max_frames: int | None, video: VideoSpec) -> Path:
-    scen, seed, over = SCENARIOS[name]
-    sc = make_scenario(scen, seed=seed, **over)
+def _render(
+    work: Path, name: str, max_frames: int | None, video: VideoSpec, seed: int | None = None
+) -> Path:
+    scen, own_seed, over = SCENARIOS[name]
+    sc = make_scenario(scen, seed=own_seed if seed is None else seed, **over)
     run = work / name
     meta = run / "scenario.json"
     if meta.is_file():
@@ -420,6 +422,11 @@ def main(argv: list[str] | None = None) -> int:
         help="chain, aircraft heading: do not give the chain the sun's direction (the tip "
         "chord's seen fraction is then the configured constant, not the sunlit side's)",
     )  # fmt: skip
+    ap.add_argument(
+        "--seed", type=int, default=None,
+        help="render every scenario with this seed instead of its own (one seed is one "
+        "cloud field and noise: keep one WORK per seed)",
+    )  # fmt: skip
     ap.add_argument("--codec", choices=CODECS, default="mp4v", help="video codec of the renders")
     ap.add_argument("--bitrate-mbps", type=float, default=None, help="h264/h265 bit rate")
     args = ap.parse_args(argv)
@@ -431,7 +438,7 @@ def main(argv: list[str] | None = None) -> int:
         if name not in SCENARIOS:
             ap.error(f"unknown scenario {name!r}: expected one of {', '.join(SCENARIOS)}")
         scen, seed, over = SCENARIOS[name]
-        sc = make_scenario(scen, seed=seed, **over)
+        sc = make_scenario(scen, seed=seed if args.seed is None else args.seed, **over)
         crab = -math.radians(sc.crab_deg) if args.crab_known else 0.0
         filt = ApproachFilter(up_cam=_up_cam(sc), crab_rad=crab)
         icfg = integrity.IntegrityConfig(
@@ -442,7 +449,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.vision == "oracle":
             outs, truth = _oracle(sc, filt, icfg, args)
         else:
-            run = _render(work, name, args.frames, video)
+            run = _render(work, name, args.frames, video, args.seed)
             t0 = time.perf_counter()
             if args.replay and (run / "fixes.npz").is_file():
                 outs = _replay(run, filt, icfg)

@@ -241,6 +241,8 @@ class ChainConfig:
     tip_near_sun_slope: float = TIP_NEAR_SUN_SLOPE
     tip_chord_lit_sigma: float = 0.12
     line_span_px: float = 28.0
+    line_track_span_px: float = 40.0
+    line_at_prediction: bool = True
     span_floor_px: float = 0.7
     line_span_floor_px: float = 1.2
     motion_window_s: float = 3.0
@@ -511,9 +513,16 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     if expect is not None:
         min_span = max(min_span, max(expect.span_px, 1.0) / expect.max_span_ratio)
     target = best_candidate(fg, cfg.min_pixels, high, cfg.link_px, min_span, bounds, expect, prefer)
-    if target is None:
+    far_track = expect is not None and expect.span_px < cfg.line_track_span_px
+    meas = None
+    if target is not None and not (far_track and expect is not None and _off(target, expect)):
+        meas = _measure_tips(diff, (x0, y0), target, sigma, cfg, expect)
+    if meas is None and far_track and expect is not None and cfg.line_at_prediction:
+        # A far aircraft's blob is often joined to cloud residue around it (and then too
+        # large for the gate) or missing: measure the wing line where the track predicts it.
+        meas = _measure_line_at(diff, (x0, y0), expect, sigma)
+    if meas is None and target is None:
         return None, None, noise, None
-    meas = _measure_tips(diff, (x0, y0), target, sigma, cfg, expect)
     if meas is None or meas.quality < cfg.min_quality:
         return target, None, noise, None
     if expect is not None and not (
@@ -632,7 +641,7 @@ def _measure_tips(  # noqa: PLR0917 - the stage inputs in chain order
     ignores dihedral, so a nearer wing that the mask held only in part is not given to it).
     """
     if expect is not None:
-        if expect.span_px < cfg.line_span_px:
+        if expect.span_px < cfg.line_track_span_px:
             return _measure_line(diff, origin_xy, target, sigma, expect.span_px, widen=False)
         return _measure_mask(diff, origin_xy, target, sigma, cfg)
     meas = _measure_mask(diff, origin_xy, target, sigma, cfg)
@@ -675,9 +684,49 @@ def _measure_line(
     (searching): a blob that is only the fuselage of a nearer aircraft has wings beyond the
     first guess's reach, so larger guesses are tried too.
     """
-    centre = fuselage_centre(diff, origin_xy, target.bbox_xyxy)
     e = target.crude_tips_uv[1] - target.crude_tips_uv[0]
     axis = e if target.aspect >= LINE_AXIS_MIN_ASPECT else np.array([1.0, 0.0])
+    return _line_in(diff, origin_xy, target.bbox_xyxy, axis, sigma, guess, widen=widen)
+
+
+def _off(target: Candidate, expect: Expectation) -> bool:
+    """The candidate's centre is farther from the prediction than half the predicted span
+    plus the position slack: not the tracked aircraft's own blob."""
+    dist = float(np.hypot(*(target.centre_uv - expect.centre_uv)))
+    return dist > 0.5 * expect.span_px + expect.slack_px
+
+
+def _measure_line_at(
+    diff: np.ndarray, origin_xy: tuple[int, int], expect: Expectation, sigma: float
+) -> WingspanMeasurement | None:
+    """Far range while tracking: the wing line through the fuselage found near the
+    predicted centre (within a quarter of the predicted span plus the position slack), the
+    wing taken level (a bank of 10 deg moves a 15 px half wing's tip by 2.6 px across the
+    axis, inside the line method's search across it)."""
+    c = expect.centre_uv
+    half = 0.25 * expect.span_px + expect.slack_px
+    box = (
+        math.floor(c[0] - half),
+        math.floor(c[1] - half),
+        math.ceil(c[0] + half) + 1,
+        math.ceil(c[1] + half) + 1,
+    )
+    axis = np.array([1.0, 0.0])
+    return _line_in(diff, origin_xy, box, axis, sigma, expect.span_px, widen=False)
+
+
+def _line_in(  # noqa: PLR0917 - _measure_line's inputs
+    diff: np.ndarray,
+    origin_xy: tuple[int, int],
+    box: tuple[int, int, int, int],
+    axis: npt.NDArray[np.float64],
+    sigma: float,
+    guess: float,
+    *,
+    widen: bool,
+) -> WingspanMeasurement | None:
+    """The line method from the fuselage found in box (see _measure_line)."""
+    centre = fuselage_centre(diff, origin_xy, box)
     for g0 in (max(guess, 6.0), *((2.0 * guess, 4.0 * guess) if widen else ())):
         g = g0
         meas = measure_line_tips(diff, origin_xy, centre, axis, g, sigma)
