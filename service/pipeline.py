@@ -160,9 +160,16 @@ class ChainConfig:
     (fitted on the simulator's white aircraft under a clear sky, see
     bench/bench_tip_chord.py and docs/core.md; a station would compute the sun from the
     date, the time and its place: not done yet);
-    line_span_px: below this span (predicted, or the mask's
-    while searching) the wing is measured as a thin line through the fuselage
-    (service.vision.line_tips) instead of from the mask's end points; span_floor_px /
+    line_span_px: below this span (the mask's, while searching) the wing is measured as a
+    thin line through the fuselage (service.vision.line_tips) instead of from the mask's end
+    points, and the line floor below applies; line_track_span_px: the same while tracking,
+    for the predicted span (40 px: at 28-40 px the line's span error against truth on the
+    seed-1 approach had an RMS of 0.65-1.25 px on H.264 8 Mbit/s and 1.1-3.4 px on mp4v, the
+    mask's 1.8-7.4 and 1.6-7.7 px: the far blob joins cloud residue);
+    line_at_prediction: while tracking below line_track_span_px, when no candidate near the
+    prediction was measured (none in the gate, the best one off the prediction by more than
+    half the span plus the slack, or its tips not found), the line is measured through the
+    fuselage found near the prediction (`_measure_line_at`); span_floor_px /
     line_span_floor_px: 1-sigma span error that does not average out over frames, of the mask
     and of the line method (measured on rendered mp4v approaches: median span errors of
     -0.5 to +0.9 px at 300-800 m, -1.4 to +0.6 px at 1-2.5 km, mostly mp4v's quantisation of
