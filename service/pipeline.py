@@ -158,8 +158,9 @@ class ChainConfig:
     heading.seen_chord_fraction's, c_seen / c = (tip_far_seen + tip_near_shaded -
     tip_near_sun_slope max(cos, 0)) / 2 with 1-sigma tip_chord_lit_sigma and no corner fade
     (fitted on the simulator's white aircraft under a clear sky, see
-    bench/bench_tip_chord.py and docs/core.md; a station would compute the sun from the
-    date, the time and its place: not done yet);
+    bench/bench_tip_chord.py and docs/core.md; the station computes the sun from its place
+    and the UTC clock, settings chain.sun, and `track` from --station with --sun-az-el or
+    --start-utc, service.geometry.sun);
     line_span_px: below this span (the mask's, while searching) the wing is measured as a
     thin line through the fuselage (service.vision.line_tips) instead of from the mask's end
     points, and the line floor below applies; line_track_span_px: the same while tracking,
@@ -169,7 +170,9 @@ class ChainConfig:
     line_at_prediction: while tracking below line_track_span_px, when no candidate near the
     prediction was measured (none in the gate, the best one off the prediction by more than
     half the span plus the slack, or its tips not found), the line is measured through the
-    fuselage found near the prediction (`_measure_line_at`); span_floor_px /
+    fuselage found near the prediction (`_measure_line_at`; off by default: over seeds 1-4
+    it kept far tracks measured but was not better within 800 m, see docs/core.md);
+    span_floor_px /
     line_span_floor_px: 1-sigma span error that does not average out over frames, of the mask
     and of the line method (measured on rendered mp4v approaches: median span errors of
     -0.5 to +0.9 px at 300-800 m, -1.4 to +0.6 px at 1-2.5 km, mostly mp4v's quantisation of
@@ -249,7 +252,7 @@ class ChainConfig:
     tip_chord_lit_sigma: float = 0.12
     line_span_px: float = 28.0
     line_track_span_px: float = 40.0
-    line_at_prediction: bool = True
+    line_at_prediction: bool = False
     span_floor_px: float = 0.7
     line_span_floor_px: float = 1.2
     motion_window_s: float = 3.0
