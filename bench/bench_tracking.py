@@ -41,6 +41,7 @@ from calibration.camera_file import load_camera  # noqa: E402
 from service.adapters.sources import VideoFileSource  # noqa: E402
 from service.commands.track import COLUMNS, row_for  # noqa: E402
 from service.evaluation.tables import Matched, all_bands  # noqa: E402
+from service.geometry.sun import sun_in_camera  # noqa: E402
 from service.geometry.wingspan_range import fix_from_measurement  # noqa: E402
 from service.pipeline import ChainConfig, initial_state, step  # noqa: E402
 from service.sim.encode import CODECS, VideoSpec, video_spec  # noqa: E402
@@ -376,13 +377,12 @@ def _up_cam(sc: Scenario) -> tuple[float, float, float]:
     return float(up[0]), float(up[1]), float(up[2])
 
 
-def _sun_cam(sc: Scenario) -> tuple[float, float, float]:
-    """The camera-frame unit vector to the sun (as a station computes it from the date, the
-    time and its place) from the surveyed station pose."""
-    az, el = math.radians(sc.lighting.sun_azimuth_deg), math.radians(sc.lighting.sun_elevation_deg)
-    enu = np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])
-    s = build_station(sc).camera_pose.r_enu_cam.T @ enu
-    return float(s[0]), float(s[1]), float(s[2])
+def _sun_cam(sc: Scenario) -> tuple[float, float, float] | None:
+    """The camera-frame unit vector to the scenario's sun through the surveyed station pose
+    (service.geometry.sun, as the station does for its simulated camera); None below the
+    horizon."""
+    lt = sc.lighting
+    return sun_in_camera(build_station(sc).camera_pose, lt.sun_azimuth_deg, lt.sun_elevation_deg)
 
 
 def main(argv: list[str] | None = None) -> int:
