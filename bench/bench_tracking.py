@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from calibration.camera_file import load_camera  # noqa: E402
+from calibration.station import camera_up  # noqa: E402
 from service.adapters.sources import VideoFileSource  # noqa: E402
 from service.commands.track import COLUMNS, row_for  # noqa: E402
 from service.evaluation.tables import Matched, all_bands  # noqa: E402
@@ -374,9 +375,8 @@ def report(runs: dict[str, Run], vision: str = "chain") -> str:
 
 
 def _up_cam(sc: Scenario) -> tuple[float, float, float]:
-    """The camera-frame up axis from the (surveyed) station pose."""
-    up = build_station(sc).camera_pose.r_enu_cam.T @ np.array([0.0, 0.0, 1.0])
-    return float(up[0]), float(up[1]), float(up[2])
+    """The camera-frame up axis from the (surveyed) station pose, as the station takes it."""
+    return camera_up(build_station(sc).camera_pose)
 
 
 def _sun_cam(sc: Scenario) -> tuple[float, float, float] | None:

@@ -125,6 +125,13 @@ def enu_to_camera(pose: CameraPose, pos_enu_m: FloatArray) -> FloatArray:
     return np.asarray(pos_enu_m, dtype=np.float64) @ pose.r_enu_cam
 
 
+def camera_up(pose: CameraPose) -> tuple[float, float, float]:
+    """The local vertical (ENU up) as a unit vector in the camera frame of the surveyed
+    pose: a level camera's is (0, -1, 0); one pitched up by p has a forward part sin p."""
+    up = enu_to_camera(pose, np.array([0.0, 0.0, 1.0]))
+    return float(up[0]), float(up[1]), float(up[2])
+
+
 def enu_to_geodetic(origin: GeodeticPoint, pos_enu_m: FloatArray) -> FloatArray:
     """(..., 3) ENU -> (..., 3) [lat_deg, lon_deg, height_m] (pymap3d.enu2geodetic)."""
     e = np.asarray(pos_enu_m, dtype=np.float64)

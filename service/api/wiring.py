@@ -19,7 +19,7 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 
 from calibration.camera_file import CameraIntrinsics, load_camera
-from calibration.station import Station, load_station
+from calibration.station import Station, camera_up, load_station
 from service.adapters.live import LiveSource
 from service.adapters.mavlink_link import Uplink
 from service.adapters.recorder import Recorder, RecordingReader, SessionPolicy
@@ -32,6 +32,7 @@ from service.runtime import Runtime, SunFeed
 from service.settings import Settings, default_station, source_kind
 from service.sim.live import SimulatedCamera
 from service.sim.scenario import make_scenario
+from service.tracking.filter import ApproachFilter
 
 log = logging.getLogger(__name__)
 
@@ -144,6 +145,8 @@ def open_station(settings: Settings, setup: CameraSetup | None = None) -> Iterat
         setup = camera_setup(settings)
     chain = ChainConfig(
         wingspan_m=setup.wingspan_m,
+        # the filter's vertical (wing level, heading from the velocity) from the survey
+        tracker=ApproachFilter(up_cam=camera_up(setup.station.camera_pose)),
         fin_arm_m=settings.chain.fin_arm_m,
         tip_chord_m=settings.chain.tip_chord_m,
     )

@@ -42,6 +42,7 @@ import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -49,6 +50,7 @@ import cv2
 from tqdm import tqdm
 
 from calibration.camera_file import CameraIntrinsics, load_camera
+from calibration.station import camera_up
 from service.adapters.sources import ImageFolderSource, ReadAheadSource, VideoFileSource
 from service.commands.track_sun import VideoSun, add_sun_options, parse_sun, sun_summary
 from service.errors import InputError
@@ -275,6 +277,10 @@ def run(args: argparse.Namespace) -> int:
         wingspan_m=wingspan_m, search_every=search_every, fin_arm_m=fin_arm_m,
         tip_chord_m=tip_chord_m, sun_cam=None if sun is None else sun.current.sun_cam,
     )  # fmt: skip
+    if sun is not None:
+        # --station gives the surveyed pose: the filter's vertical from it (a level camera's
+        # otherwise), as for the sun.
+        cfg = replace(cfg, tracker=ApproachFilter(up_cam=camera_up(sun.pose)))
     cam = load_camera(args.camera)
     out_path = Path(args.out)
     cv2.setNumThreads(CV_THREADS)

@@ -17,7 +17,13 @@ import pytest
 from fastapi import FastAPI
 
 from calibration.camera_file import CameraIntrinsics, save_opencv_camera
-from calibration.station import CameraPose, GeodeticPoint, rotation_enu_from_camera, save_station
+from calibration.station import (
+    CameraPose,
+    GeodeticPoint,
+    camera_up,
+    rotation_enu_from_camera,
+    save_station,
+)
 from service.api.context import StationContext
 from service.api.wiring import open_station
 from service.frame import Frame
@@ -116,6 +122,10 @@ def test_sun_off_and_unknown_leave_the_chain_without_a_sun(tmp_path: Path) -> No
     with open_station(off) as parts:
         assert parts.runtime.chain.sun_cam is None
         assert parts.runtime.health()["sun"]["source"] == "off"
+        # the filter's vertical is the surveyed pose's (the simulated camera looks 2 deg up)
+        up = parts.runtime.chain.tracker.up_cam  # type: ignore[attr-defined]
+        assert up == pytest.approx(camera_up(parts.runtime.station.camera_pose), abs=1e-12)
+        assert up[2] > 0.01
     cam = tmp_path / "cam.yaml"
     save_opencv_camera(cam, CameraIntrinsics.from_fov(*SIZE_WH, 20.0))
     video = _video(tmp_path / "v.avi")

@@ -12,7 +12,7 @@ import pytest
 
 import service.commands.track as track_cmd
 from calibration.camera_file import save_opencv_camera
-from calibration.station import CameraPose, load_station, save_station
+from calibration.station import CameraPose, camera_up, load_station, save_station
 from service.cli import main
 from service.geometry.sun import sun_at, sun_in_camera
 from service.pipeline import ChainState, step
@@ -85,6 +85,26 @@ def test_the_given_sun_reaches_the_chain(
     want = sun_in_camera(_pose(files), 200.0, 25.5)
     assert want is not None
     assert len(seen) == N and all(s == pytest.approx(want, abs=1e-12) for s in seen)
+
+
+def test_the_station_gives_the_filter_its_vertical(
+    files: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    ups: list[tuple[float, float, float]] = []
+
+    def spy_step(state: ChainState, frame: Any) -> Any:
+        ups.append(tuple(state.cfg.tracker.up_cam))  # type: ignore[attr-defined]
+        return step(state, frame)
+
+    monkeypatch.setattr(track_cmd, "step", spy_step)
+    args = _base(files, tmp_path / "t.csv")
+    assert main(["track", *args, "--station", str(files["station"]), "--sun-az-el", "200,25"]) == 0
+    want = camera_up(_pose(files))
+    assert abs(want[2]) > 1e-3  # the sample station's camera is not level
+    assert len(ups) == N and all(u == pytest.approx(want, abs=1e-12) for u in ups)
+    ups.clear()
+    assert main(["track", *args]) == 0  # no station: a level camera's
+    assert all(u == pytest.approx((0.0, -1.0, 0.0)) for u in ups)
 
 
 def test_start_utc_gives_the_sites_sun_at_the_first_frame(

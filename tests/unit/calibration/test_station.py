@@ -12,6 +12,7 @@ from calibration.station import (
     Runway,
     Station,
     camera_angles_deg,
+    camera_up,
     camera_to_geodetic,
     camera_to_runway,
     geodetic_to_camera,
@@ -50,6 +51,23 @@ def test_axis_convention() -> None:
     assert np.allclose(r[:, 0], [1, 0, 0])  # camera x (right) = east
     assert np.allclose(r[:, 1], [0, 0, -1])  # camera y (down) = down
     assert np.allclose(r[:, 2], [0, 1, 0])  # camera z (forward) = north
+
+
+@pytest.mark.parametrize(
+    ("pitch_deg", "roll_deg"), [(0.0, 0.0), (2.0, 0.0), (9.0, 0.0), (3.0, 4.0)]
+)
+def test_camera_up_is_the_vertical_in_the_camera_frame(pitch_deg: float, roll_deg: float) -> None:
+    pose = CameraPose(
+        position=GeodeticPoint(lat_deg=35.0, lon_deg=127.0, height_m=5.0),
+        rotation_enu_from_camera=rotation_enu_from_camera(230.0, pitch_deg, roll_deg).tolist(),
+    )
+    up = np.array(camera_up(pose))
+    p, r = np.radians(pitch_deg), np.radians(roll_deg)
+    # pitched up by p: up leans towards the optical axis by sin p; a roll r turning the
+    # image's right side down turns the camera's x axis down, so up has -cos p sin r on x
+    assert up == pytest.approx(
+        [-np.cos(p) * np.sin(r), -np.cos(p) * np.cos(r), np.sin(p)], abs=1e-12
+    )
 
 
 def test_frame_round_trips() -> None:
