@@ -387,7 +387,8 @@ def _sun_cam(sc: Scenario) -> tuple[float, float, float] | None:
     return sun_in_camera(build_station(sc).camera_pose, lt.sun_azimuth_deg, lt.sun_elevation_deg)
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of main (also bench_seeds')."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--work", default=str(Path(tempfile.gettempdir()) / "runway-bench-tracking"))
     ap.add_argument("--only", default=",".join(SCENARIOS), help="comma-separated scenarios")
@@ -429,6 +430,40 @@ def main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     ap.add_argument("--codec", choices=CODECS, default="mp4v", help="video codec of the renders")
     ap.add_argument("--bitrate-mbps", type=float, default=None, help="h264/h265 bit rate")
+    return ap
+
+
+def run_scenario(name: str, args: argparse.Namespace, work: Path, video: VideoSpec) -> Run:
+    """One scenario of main's table (rendered into work/name once), scored."""
+    scen, seed, over = SCENARIOS[name]
+    sc = make_scenario(scen, seed=seed if args.seed is None else args.seed, **over)
+    crab = -math.radians(sc.crab_deg) if args.crab_known else 0.0
+    filt = ApproachFilter(up_cam=_up_cam(sc), crab_rad=crab)
+    icfg = integrity.IntegrityConfig(
+        bearing_floor_rad=BEARING_FLOOR_PX / build_camera(sc).fx,
+        max_range_rate_sigma_mps=integrity.RANGE_RATE_SIGMA_MPS,
+    )
+    t0 = time.perf_counter()
+    if args.vision == "oracle":
+        outs, truth = _oracle(sc, filt, icfg, args)
+    else:
+        run = _render(work, name, args.frames, video, args.seed)
+        t0 = time.perf_counter()
+        if args.replay and (run / "fixes.npz").is_file():
+            outs = _replay(run, filt, icfg)
+        else:
+            stage = CvTracker() if args.stage == "cv" else filt
+            sun = None if args.no_sun else _sun_cam(sc)
+            outs = _chain(run, stage, icfg, args.heading, sun)
+        _write_csv(run / "track_filter.csv", outs)
+        truth = _truth_csv(run)
+    fps = len(outs) / max(time.perf_counter() - t0, 1e-9)
+    print(f"{name}: {len(outs)} frames at {fps:.1f} frames/s", file=sys.stderr)
+    return _score(name, outs, truth, fps)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
     args = ap.parse_args(argv)
     video = video_spec(args.codec, args.bitrate_mbps)
     work = Path(args.work)
@@ -437,31 +472,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in [n for n in args.only.split(",") if n]:
         if name not in SCENARIOS:
             ap.error(f"unknown scenario {name!r}: expected one of {', '.join(SCENARIOS)}")
-        scen, seed, over = SCENARIOS[name]
-        sc = make_scenario(scen, seed=seed if args.seed is None else args.seed, **over)
-        crab = -math.radians(sc.crab_deg) if args.crab_known else 0.0
-        filt = ApproachFilter(up_cam=_up_cam(sc), crab_rad=crab)
-        icfg = integrity.IntegrityConfig(
-            bearing_floor_rad=BEARING_FLOOR_PX / build_camera(sc).fx,
-            max_range_rate_sigma_mps=integrity.RANGE_RATE_SIGMA_MPS,
-        )
-        t0 = time.perf_counter()
-        if args.vision == "oracle":
-            outs, truth = _oracle(sc, filt, icfg, args)
-        else:
-            run = _render(work, name, args.frames, video, args.seed)
-            t0 = time.perf_counter()
-            if args.replay and (run / "fixes.npz").is_file():
-                outs = _replay(run, filt, icfg)
-            else:
-                stage = CvTracker() if args.stage == "cv" else filt
-                sun = None if args.no_sun else _sun_cam(sc)
-                outs = _chain(run, stage, icfg, args.heading, sun)
-            _write_csv(run / "track_filter.csv", outs)
-            truth = _truth_csv(run)
-        fps = len(outs) / max(time.perf_counter() - t0, 1e-9)
-        runs[name] = _score(name, outs, truth, fps)
-        print(f"{name}: {len(outs)} frames at {fps:.1f} frames/s", file=sys.stderr)
+        runs[name] = run_scenario(name, args, work, video)
     tip = f" (tip sigma {args.tip_sigma_px} px)" if args.vision == "oracle" else ""
     crab_txt = ", crab angle given (wind sensor)" if args.crab_known else ", crab unknown"
     if args.image_yaw:
