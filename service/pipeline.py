@@ -523,14 +523,15 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     if expect is not None:
         min_span = max(min_span, max(expect.span_px, 1.0) / expect.max_span_ratio)
     target = best_candidate(fg, cfg.min_pixels, high, cfg.link_px, min_span, bounds, expect, prefer)
-    far_track = expect is not None and expect.span_px < cfg.line_track_span_px
+    # The track's expectation while it predicts a far (line-method) span, else None.
+    far = expect if expect is not None and expect.span_px < cfg.line_track_span_px else None
     meas = None
-    if target is not None and not (far_track and expect is not None and _off(target, expect)):
+    if target is not None and not (far is not None and _off(target, far)):
         meas = _measure_tips(diff, (x0, y0), target, sigma, cfg, expect)
-    if meas is None and far_track and expect is not None and cfg.line_at_prediction:
+    if meas is None and far is not None and cfg.line_at_prediction:
         # A far aircraft's blob is often joined to cloud residue around it (and then too
         # large for the gate) or missing: measure the wing line where the track predicts it.
-        meas = _measure_line_at(diff, (x0, y0), expect, sigma)
+        meas = _measure_line_at(diff, (x0, y0), far, sigma)
     if meas is None and target is None:
         return None, None, noise, None
     if meas is None or meas.quality < cfg.min_quality:
