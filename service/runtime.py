@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from calibration.camera_file import CameraIntrinsics
-from calibration.station import Station
+from calibration.station import Station, camera_up
 from service.adapters.recorder import Recorder, SessionPolicy, row_from
 from service.adapters.source import FrameSource
 from service.errors import SourceError
@@ -42,6 +42,7 @@ from service.frame import Frame
 from service.geometry.sun import SunDirection
 from service.guidance.compute import Guidance, guidance_from_track
 from service.pipeline import ChainConfig, ChainState, initial_state, reset_background, step
+from service.tracking.filter import ApproachFilter
 from service.tracking.output import TrackOutput, TrackStatus
 
 log = logging.getLogger(__name__)
@@ -114,8 +115,25 @@ class Snapshot:
     error: str | None = None
 
 
-def setup_json(station: Station, camera: CameraIntrinsics, wingspan_m: float) -> str:
-    """What a recorded session needs to be replayed: station, camera intrinsics, wingspan."""
+def station_chain(
+    wingspan_m: float, station: Station, fin_arm_m: float | None, tip_chord_m: float
+) -> ChainConfig:
+    """The station's chain configuration, in one place (the live station and `replay`).
+
+    The filter's vertical (wing level, heading from the velocity) comes from the surveyed
+    camera pose; fin arm and tip chord are the aircraft's (settings `chain`)."""
+    return ChainConfig(
+        wingspan_m=wingspan_m,
+        tracker=ApproachFilter(up_cam=camera_up(station.camera_pose)),
+        fin_arm_m=fin_arm_m,
+        tip_chord_m=tip_chord_m,
+    )
+
+
+def setup_json(station: Station, camera: CameraIntrinsics, chain: ChainConfig) -> str:
+    """What a recorded session needs to be replayed through the same chain: station, camera
+    intrinsics, wingspan, the aircraft model (fin arm, tip chord) and the sun direction the
+    chain had when the session started (the sun moves 0.25 deg a minute)."""
     return json.dumps(
         {
             "station": station.model_dump(mode="json"),
@@ -124,7 +142,12 @@ def setup_json(station: Station, camera: CameraIntrinsics, wingspan_m: float) ->
                 "dist_coeffs": camera.dist_coeffs.tolist(),
                 "image_size_wh": list(camera.image_size_wh),
             },
-            "wingspan_m": wingspan_m,
+            "wingspan_m": chain.wingspan_m,
+            "chain": {
+                "fin_arm_m": chain.fin_arm_m,
+                "tip_chord_m": chain.tip_chord_m,
+                "sun_cam": None if chain.sun_cam is None else list(chain.sun_cam),
+            },
         }
     )
 
@@ -181,7 +204,6 @@ class Runtime:
         self._sun: SunDirection | None = None
         self._sun_unix_s: float | None = None
         self._sun_error: str | None = None
-        self._setup_json = setup_json(station, camera, chain.wingspan_m)
         self._state: ChainState = initial_state(camera, chain)
         self._commands: queue.Queue[tuple[str, concurrent.futures.Future[dict[str, Any]]]] = (
             queue.Queue(maxsize=64)
@@ -323,7 +345,9 @@ class Runtime:
         if cmd == "recording_start":
             if self.recorder is None:
                 raise RuntimeError("the recorder is disabled in this configuration")
-            sid = self.recorder.start_session("manual", "operator", self._setup_json)
+            sid = self.recorder.start_session(
+                "manual", "operator", setup_json(self.station, self.camera, self.chain)
+            )
             if self.policy is not None:
                 self.policy.manual = True
             return {"session_id": sid, "recording": True}
@@ -453,7 +477,11 @@ class Runtime:
                     out.pos_cam_m is not None, out.t_s, rec.session_id is not None
                 )
                 if action == "start":
-                    rec.start_session("approach", "auto: track acquired", self._setup_json)
+                    rec.start_session(
+                        "approach",
+                        "auto: track acquired",
+                        setup_json(self.station, self.camera, self.chain),
+                    )
                 elif action == "stop":
                     rec.stop_session()
             if rec.session_id is not None:

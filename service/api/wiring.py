@@ -19,7 +19,7 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 
 from calibration.camera_file import CameraIntrinsics, load_camera
-from calibration.station import Station, camera_up, load_station
+from calibration.station import Station, load_station
 from service.adapters.live import LiveSource
 from service.adapters.mavlink_link import Uplink
 from service.adapters.recorder import Recorder, RecordingReader, SessionPolicy
@@ -27,12 +27,10 @@ from service.adapters.source import FrameSource
 from service.adapters.sources import open_source
 from service.errors import ConfigError
 from service.geometry.sun import SunDirection, sun_at, sun_direction
-from service.pipeline import ChainConfig
-from service.runtime import Runtime, SunFeed
+from service.runtime import Runtime, SunFeed, station_chain
 from service.settings import Settings, default_station, source_kind
 from service.sim.live import SimulatedCamera
 from service.sim.scenario import make_scenario
-from service.tracking.filter import ApproachFilter
 
 log = logging.getLogger(__name__)
 
@@ -143,12 +141,8 @@ def open_station(settings: Settings, setup: CameraSetup | None = None) -> Iterat
     """Open the parts; `setup` (from camera_setup) avoids building the camera twice."""
     if setup is None:
         setup = camera_setup(settings)
-    chain = ChainConfig(
-        wingspan_m=setup.wingspan_m,
-        # the filter's vertical (wing level, heading from the velocity) from the survey
-        tracker=ApproachFilter(up_cam=camera_up(setup.station.camera_pose)),
-        fin_arm_m=settings.chain.fin_arm_m,
-        tip_chord_m=settings.chain.tip_chord_m,
+    chain = station_chain(
+        setup.wingspan_m, setup.station, settings.chain.fin_arm_m, settings.chain.tip_chord_m
     )
     with ExitStack() as stack:
         rs = settings.recorder

@@ -1,15 +1,18 @@
 """`runway-tracker replay SESSION`: feed a recorded session's frames back through the chain.
 
 The session must have been recorded with `recorder.record_frames: true`. Its frames carry
-their original capture times, and the session holds the station, camera intrinsics and
-wingspan it was recorded with, so the replay needs nothing else. The new track is recorded as
+their original capture times, and the session holds the station, camera intrinsics,
+wingspan, aircraft model (fin arm, tip chord) and sun direction it was recorded with, so the
+replay runs the station's own chain (service.runtime.station_chain) and needs nothing else. The new track is recorded as
 a new session (reason "replay of N") and, with --out, written as CSV.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +24,7 @@ from service.adapters.recorder import Recorder, RecordingReader, export_csv, row
 from service.errors import InputError
 from service.guidance.compute import guidance_from_track
 from service.pipeline import ChainConfig, initial_state, step
-from service.runtime import setup_json
+from service.runtime import setup_json, station_chain
 from service.settings import RecorderSettings
 
 
@@ -59,6 +62,36 @@ def _setup(doc: dict[str, Any], session: int) -> tuple[Station, CameraIntrinsics
         raise InputError(f"session {session}: recorded setup is incomplete ({exc})") from exc
 
 
+def chain_from_setup(
+    doc: dict[str, Any], station: Station, wingspan_m: float, session: int
+) -> tuple[ChainConfig, str | None]:
+    """The chain the station ran when it recorded the session (service.runtime.station_chain
+    with the recorded aircraft model and sun), and a note when the recording predates them
+    (then: no aircraft model, no sun, as the station would run without them)."""
+    chain = doc.get("chain")
+    if chain is None:
+        note = (
+            f"session {session} was recorded without the chain's aircraft model and sun: "
+            "replayed without them"
+        )
+        return station_chain(wingspan_m, station, None, 0.0), note
+    try:
+        fin = chain["fin_arm_m"]
+        sun = chain["sun_cam"]
+        cfg = station_chain(
+            wingspan_m, station, None if fin is None else float(fin), float(chain["tip_chord_m"])
+        )
+        if sun is not None:
+            sx, sy, sz = (float(v) for v in sun)
+            cfg = replace(cfg, sun_cam=(sx, sy, sz))
+        return cfg, None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(
+            f"session {session}: recorded chain setup is malformed ({exc!r}); expected "
+            "fin_arm_m (number or null), tip_chord_m (number), sun_cam (3 numbers or null)"
+        ) from exc
+
+
 def run(args: argparse.Namespace) -> int:
     if not Path(args.recordings).is_file():
         raise InputError(f"recording database not found: {args.recordings}")
@@ -71,12 +104,16 @@ def run(args: argparse.Namespace) -> int:
             f"session {args.session} has no recorded frames: record with "
             "recorder.record_frames: true"
         )
-    station, cam, wingspan = _setup(reader.setup(args.session), args.session)
+    doc = reader.setup(args.session)
+    station, cam, wingspan = _setup(doc, args.session)
     if args.wingspan is not None:
         if not args.wingspan > 0:
             raise InputError(f"--wingspan must be a positive number of metres, got {args.wingspan}")
         wingspan = args.wingspan
-    state = initial_state(cam, ChainConfig(wingspan_m=wingspan))
+    chain, note = chain_from_setup(doc, station, wingspan, args.session)
+    if note is not None:
+        print(note, file=sys.stderr)
+    state = initial_state(cam, chain)
     rows = []
     t0 = time.perf_counter()
     with Recorder(args.recordings) as rec:
@@ -84,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
             rec.start_session(
                 f"replay of {args.session}",
                 f"replay of {args.session}",
-                setup_json(station, cam, wingspan),
+                setup_json(station, cam, chain),
             )
         for frame in reader.frames(args.session):
             if frame.size_wh != cam.image_size_wh:

@@ -23,6 +23,7 @@ import pytest
 import websockets
 from prometheus_client.parser import text_string_to_metric_families
 
+from service.adapters.recorder import RecordingReader
 from service.api.context import vehicle_gps
 from service.api.view import track_view
 from service.guidance.compute import guidance_from_track
@@ -317,6 +318,12 @@ def test_replay_of_a_recorded_session(station: Station, tmp_path: Path) -> None:
     rows = list(csv.DictReader(io.StringIO(out.read_text())))
     assert len(rows) == sessions[0]["frames"]
     assert "replayed session" in p.stdout
+    # the session carries the chain the station ran (here the simulator's sun), so the replay
+    # runs that chain and says nothing about a missing setup
+    chain = RecordingReader(db).setup(sid)["chain"]
+    assert chain["sun_cam"] is not None and len(chain["sun_cam"]) == 3
+    assert station.get_json("/api/health")["sun"]["known"] is True
+    assert "without the chain" not in p.stderr
 
 
 # -- the pure views behind /api/track (no server needed) --------------------------------------

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from calibration.camera_file import CameraIntrinsics
+from calibration.station import CameraPose, Station, camera_up, rotation_enu_from_camera
 from service.adapters.recorder import (
     ROW_COLUMNS,
     Recorder,
@@ -27,14 +28,18 @@ from service.adapters.recorder import (
     export_kml,
     row_from,
 )
+from service.commands.replay import chain_from_setup
 from service.errors import InputError
 from service.frame import Frame
 from service.guidance.compute import guidance_from_track
-from service.runtime import setup_json
+from service.pipeline import ChainConfig
+from service.runtime import setup_json, station_chain
 from service.settings import default_station
+from service.tracking.filter import ApproachFilter
 from service.tracking.output import TrackOutput, TrackStatus
 
 STATION = default_station()
+BARE = ChainConfig(wingspan_m=8.5)
 CAM = CameraIntrinsics.from_fov(320, 180, 20.0)
 
 
@@ -66,7 +71,7 @@ def test_rows_of_a_session_round_trip(tmp_path: Path) -> None:
     db = tmp_path / "r.sqlite"
     with Recorder(db) as rec:
         assert rec.record(_row(0)) is False  # no session open: nothing recorded
-        sid = rec.start_session("approach", "test", setup_json(STATION, CAM, 8.5))
+        sid = rec.start_session("approach", "test", setup_json(STATION, CAM, BARE))
         for i in range(10):
             assert rec.record(_row(i, valid=i % 3 != 0))
         rec.stop_session()
@@ -196,7 +201,7 @@ def _replay(*args: str) -> subprocess.CompletedProcess[str]:
 def test_replay_bad_inputs_exit_2(tmp_path: Path) -> None:
     db = tmp_path / "r.sqlite"
     with Recorder(db) as rec:
-        sid = rec.start_session("x", "y", setup_json(STATION, CAM, 8.5))
+        sid = rec.start_session("x", "y", setup_json(STATION, CAM, BARE))
     p = _replay("7", "--recordings", str(db))
     assert p.returncode == 2 and "no session 7" in p.stderr
     p = _replay(str(sid), "--recordings", str(db))
@@ -218,3 +223,41 @@ def test_database_stays_readable_while_written(tmp_path: Path) -> None:
             n = con.execute("SELECT COUNT(*) FROM track WHERE session_id = ?", (sid,)).fetchone()
             con.close()
             assert n[0] == i + 1
+
+
+def _pitched_station() -> Station:
+    pose = STATION.camera_pose
+    rot = rotation_enu_from_camera(53.0, 9.0, 1.5).tolist()
+    return STATION.model_copy(
+        update={"camera_pose": CameraPose(position=pose.position, rotation_enu_from_camera=rot)}
+    )
+
+
+def test_replay_rebuilds_the_chain_the_station_recorded(tmp_path: Path) -> None:
+    """setup_json -> database -> chain_from_setup gives back the station's own chain: the
+    surveyed vertical, the aircraft model and the sun (a bare ChainConfig has none of them)."""
+    station = _pitched_station()
+    live = dataclasses.replace(station_chain(8.5, station, 3.83, 0.9), sun_cam=(0.6, -0.48, 0.64))
+    db = tmp_path / "r.sqlite"
+    with Recorder(db) as rec:
+        sid = rec.start_session("approach", "test", setup_json(station, CAM, live))
+    doc = RecordingReader(db).setup(sid)
+    chain, note = chain_from_setup(doc, station, 8.5, sid)
+    assert note is None
+    assert chain == live
+    assert isinstance(chain.tracker, ApproachFilter)
+    assert chain.tracker.up_cam == pytest.approx(tuple(camera_up(station.camera_pose)))
+    assert chain != ChainConfig(wingspan_m=8.5)
+
+
+def test_replay_of_an_old_or_malformed_chain_setup(tmp_path: Path) -> None:
+    doc = json.loads(setup_json(STATION, CAM, BARE))
+    old = {k: v for k, v in doc.items() if k != "chain"}
+    chain, note = chain_from_setup(old, STATION, 8.5, 4)
+    assert note is not None and "without the chain's aircraft model" in note
+    assert chain.fin_arm_m is None and chain.tip_chord_m == 0.0 and chain.sun_cam is None
+    for bad in ({"fin_arm_m": "x", "tip_chord_m": 0.0, "sun_cam": None},
+                {"fin_arm_m": None, "tip_chord_m": 0.0, "sun_cam": [1.0, 2.0]},
+                {"tip_chord_m": 0.0, "sun_cam": None}):  # fmt: skip
+        with pytest.raises(InputError, match=r"recorded chain setup is malformed.*expected"):
+            chain_from_setup({**doc, "chain": bad}, STATION, 8.5, 4)
