@@ -126,12 +126,24 @@ function updateHealthPills() {
   else if (!link.link_ok) setPill("pill-link", "bad", "MAVLINK vehicle lost");
   else if (link.sending) setPill("pill-link", "ok", "MAVLINK sending");
   else setPill("pill-link", "warn", `MAVLINK ${link.armed ? "armed, " + link.gate_verdict : "disarmed"}`);
+  updateSunPill(h.sun);
   const p = h.pipeline || {};
   const lag = (cam.lag_ms || {}).p50;
   const step = (p.step_ms || {}).p50;
   $("footer-health").textContent = `health ${h.status} · frames ${p.frames} · lag p50 ${fmt(lag, 1, "ms")}`
     + ` · step p50 ${fmt(step, 1, "ms")} · up ${fmt(h.uptime_s, 0, "s")}`;
   $("video-info").textContent = cam.size_wh ? `${cam.size_wh[0]}×${cam.size_wh[1]} · ${fps} fps` : "";
+}
+
+// The sun feeds the span model's sunlit near tip (chain.sun): known, below the horizon,
+// unknown (no surveyed site: the chain falls back to its constant) or off.
+function updateSunPill(sun) {
+  const el = $("pill-sun");
+  if (!sun || sun.source === "off") { setPill("pill-sun", "", "SUN off"); el.title = sun ? (sun.note || "") : ""; return; }
+  if (!sun.known) { setPill("pill-sun", "warn", "SUN unknown"); el.title = sun.note || "the sun direction is not known"; return; }
+  const where = `az ${sun.azimuth_deg.toFixed(0)}° el ${sun.elevation_deg.toFixed(0)}°`;
+  setPill("pill-sun", sun.above_horizon ? "ok" : "", sun.above_horizon ? `SUN ${where}` : `SUN below horizon`);
+  el.title = `sun from ${sun.source}: ${where}` + (sun.note ? ` (${sun.note})` : "");
 }
 
 // ---------------------------------------------------------------- track updates

@@ -12,6 +12,7 @@ import shutil
 import time
 from pathlib import Path
 
+import httpx
 import pytest
 from playwright.sync_api import Page, sync_playwright
 
@@ -99,6 +100,11 @@ def test_dashboard_updates_live_without_console_errors(tmp_path: Path) -> None:
 
             # camera status from /api/health
             _wait(page, "document.getElementById('pill-camera').textContent.includes('fps')")
+            # the sun the span model uses (the simulated camera's own sun: known, above)
+            _wait(page, "document.getElementById('pill-sun').textContent.startsWith('SUN az')")
+            sun = httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=10).json()["sun"]
+            pill = page.locator("#pill-sun").text_content() or ""
+            assert f"az {sun['azimuth_deg']:.0f}°" in pill, (pill, sun)
             page.wait_for_timeout(1500)  # let the plan/profile views gather some history
             shot = tmp_path / "dashboard.png"
             page.screenshot(path=str(shot), full_page=True)
