@@ -1,7 +1,7 @@
 """Per-frame cost of the core chain excluding decode, at 720p and 1080p, tracking vs searching.
 
     .venv/bin/python bench/bench_core.py [--frames N] [--renders DIR] [--start-range-m M]
-                                         [--size 720p|1080p] [--cv-threads N]
+                                         [--size 720p|1080p] [--cv-threads N] [--stages]
 
 Renders the simulator's `approach` (1280x720) and `fhd-approach` (1920x1080) scenarios for N
 frames (default 240), decodes every frame into memory first, then times `step` alone:
@@ -17,13 +17,18 @@ reuses them on the next run (same scenario, frames, start range and seed); --sta
 starts the approach closer (the default, 3 km, is mostly acquisition of a ~10 px target);
 --size runs one of the two videos only; --cv-threads sets OpenCV's worker threads (default:
 what `track` sets, service.commands.track.CV_THREADS; -1: OpenCV's own default); like
-`track`, it keeps freed frame-sized arrays for reuse (retain_freed_memory).
+`track`, it keeps freed frame-sized arrays for reuse (retain_freed_memory). --stages then
+runs both passes once more under cProfile and prints, per mode, the mean milliseconds per
+frame spent inside each stage of the chain (cumulative: a stage includes what it calls;
+cProfile's own overhead inflates the Python-heavy stages, so read them against each other).
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
 import os
+import pstats
 import subprocess
 import sys
 import tempfile
@@ -76,6 +81,59 @@ def _bench(video: Path, camera: Path) -> tuple[dict[str, list[float]], dict[str,
     return wall, cpu
 
 
+# (label, module file suffix, function name): the chain's stages, in chain order.
+STAGES = (
+    ("step (all)", "service/pipeline.py", "step"),
+    ("background re-init", "service/vision/sky_objects.py", "init_background_objects"),
+    ("measure (detect+tips)", "service/pipeline.py", "_measure"),
+    ("  difference", "service/vision/foreground.py", "difference"),
+    ("  noise estimate", "service/vision/background.py", "robust_noise_sigma"),
+    ("  edge map", "service/vision/background.py", "gradient_magnitude"),
+    ("  foreground mask", "service/vision/foreground.py", "foreground_mask"),
+    ("    high-pass blur", "~", "<blur>"),
+    ("  components", "service/vision/target.py", "_components"),
+    ("    speck drop", "service/vision/target.py", "_drop_specks"),
+    ("    labelling", "~", "<connectedComponents>"),
+    ("  candidates measured", "service/vision/target.py", "candidate"),
+    ("  tips", "service/pipeline.py", "_measure_tips"),
+    ("  fuselage test", "service/vision/target.py", "fuselage_peak"),
+    ("track filter", "service/tracking/filter.py", "advance"),
+    ("background refresh", "service/pipeline.py", "_maybe_update_background"),
+    ("integrity", "service/tracking/integrity.py", "apply"),
+)
+
+
+def _stage_table(prof: cProfile.Profile, frames: int) -> dict[str, tuple[float, float]]:
+    """(cumulative ms per frame, calls per frame) of each of STAGES (0 when never called)."""
+    raw = pstats.Stats(prof).stats  # type: ignore[attr-defined]
+    out = dict.fromkeys((s[0] for s in STAGES), (0.0, 0.0))
+    n = max(frames, 1)
+    for (file, _line, func), (_cc, nc, _tt, ct, _callers) in raw.items():
+        for label, suffix, name in STAGES:
+            if func == name and (file == suffix or file.endswith(suffix)):
+                ms, calls = out[label]
+                out[label] = (ms + 1e3 * ct / n, calls + nc / n)
+    return out
+
+
+def _stages(video: Path, camera: Path) -> dict[str, dict[str, tuple[float, float]]]:
+    """STAGES' ms per frame, chain as it runs ("tracking": all its frames) and searching."""
+    cam = load_camera(camera)
+    frames = _frames(video)
+    out: dict[str, dict[str, tuple[float, float]]] = {}
+    for mode in ("as run", "searching"):
+        prof = cProfile.Profile()
+        state = initial_state(cam, ChainConfig(wingspan_m=8.5))
+        for f in frames:
+            if mode == "searching":
+                state = replace(state, track=None)
+            prof.enable()
+            state, _ = step(state, f)
+            prof.disable()
+        out[mode] = _stage_table(prof, len(frames))
+    return out
+
+
 def _render(scenario: str, out: Path, frames: int, start_range_m: float | None) -> None:
     if (out / "video.mp4").is_file() and (out / "camera.yaml").is_file():
         return
@@ -93,6 +151,7 @@ def main() -> int:
     ap.add_argument("--start-range-m", type=float, help="range at the start of the approach")
     ap.add_argument("--size", choices=("720p", "1080p"), help="only this video (default: both)")
     ap.add_argument("--cv-threads", type=int, default=CV_THREADS, help="cv2.setNumThreads(N)")
+    ap.add_argument("--stages", action="store_true", help="also a per-stage breakdown")
     args = ap.parse_args()
     cv2.setNumThreads(args.cv_threads)
     kept = retain_freed_memory()  # as track does
@@ -118,6 +177,12 @@ def main() -> int:
                     f"{label:>10} {mode:>10} {len(t):>7} {np.median(t):>10.2f} "
                     f"{np.percentile(t, 99):>8.2f} {np.median(c):>7.2f}"
                 )
+            if args.stages:
+                table = _stages(d / "video.mp4", d / "camera.yaml")
+                print(f"{label} stages, ms (calls) per frame, cProfile:  as run     searching")
+                for name, *_ in STAGES:
+                    (a, na), (b, nb) = table["as run"][name], table["searching"][name]
+                    print(f"  {name:<36} {a:6.2f} ({na:4.2f}) {b:6.2f} ({nb:4.2f})")
     print(f"load average (1 min) {os.getloadavg()[0]:.2f} after")
     return 0
 
