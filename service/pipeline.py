@@ -63,6 +63,7 @@ from service.vision.background import (
     to_gray,
     update_background,
     with_edge,
+    with_local_edge,
 )
 from service.vision.foreground import (
     ForegroundMask,
@@ -446,6 +447,19 @@ def _near_box(expect: Expectation, window: BoxXYXY) -> BoxXYXY | None:
     return x0 + ox, y0 + oy, x1 + ox, y1 + oy
 
 
+def _filter_box(near: BoxXYXY, window: BoxXYXY, cfg: ChainConfig) -> BoxXYXY:
+    """_near_box grown by the reach of the mask's filters, within window: where _foreground
+    computes the mask (and reads the background's edge map) while tracking."""
+    ox, oy, wx1, wy1 = window
+    sub = _grow(near, (max(cfg.highpass_px, 1) | 1) // 2 + 2, (wx1, wy1))
+    return max(sub[0], ox), max(sub[1], oy), sub[2], sub[3]
+
+
+# The local edge map of a track's background is taken this much larger than the frame's
+# filter box, so the boxes of the frames until the next refresh still lie inside it.
+LOCAL_EDGE_MARGIN_PX = 8
+
+
 def _foreground(  # noqa: PLR0917 - one call site, arguments in stage order
     bg: BackgroundModel,
     diff: np.ndarray,
@@ -469,8 +483,7 @@ def _foreground(  # noqa: PLR0917 - one call site, arguments in stage order
         near = _near_box(expect, window)
         if near is None:
             return ForegroundMask(diff[:1, :1], np.zeros((1, 1), np.uint8), 0.0, (ox, oy))
-        sub = _grow(near, (max(cfg.highpass_px, 1) | 1) // 2 + 2, (wx1, wy1))
-        sub = (max(sub[0], ox), max(sub[1], oy), sub[2], sub[3])
+        sub = _filter_box(near, window, cfg)
     a0, b0, a1, b1 = sub
     fg = foreground_mask(
         diff[b0 - oy : b1 - oy, a0 - ox : a1 - ox],
@@ -807,6 +820,13 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     else:
         if gate is None and cfg.shake_px > 0:
             bg = with_edge(bg)  # kept in the state until the next refresh replaces the mean
+        elif gate is not None and expect is not None and cfg.shake_px > 0:
+            # The edge map where this frame's mask is taken, kept likewise: the frames until
+            # the next refresh read it from there (_foreground's edge_in).
+            near = _near_box(expect, gate)
+            if near is not None:
+                box = _filter_box(near, gate, cfg)
+                bg = with_local_edge(bg, box, LOCAL_EDGE_MARGIN_PX)
         target, meas, noise, yaw = _measure(state, bg, frame, gate, expect, prefer, gray_full)
     fix: CameraFix | None = None
     if meas is not None:
@@ -1050,7 +1070,7 @@ def _maybe_update_background(
     n = bg.frames_since_update + 1
     sigma = 0.8 * bg.noise_sigma + 0.2 * noise if noise_is_fresh else bg.noise_sigma
     if n < cfg.bg_update_every:
-        return BackgroundModel(bg.mean, sigma, n, bg.edge)
+        return replace(bg, noise_sigma=sigma, frames_since_update=n)
     dt = 1.0 / 30.0
     if state.last_t_s is not None:
         dt = max(1e-3, float(frame.t_capture_s) - state.last_t_s)

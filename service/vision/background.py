@@ -50,13 +50,17 @@ class BackgroundModel:
     edge: (H, W) float32 gradient magnitude of mean (grey levels per pixel): a camera shake
     of d pixels changes a pixel by about d * edge, which the threshold must allow for; None
     when not computed yet (update_background leaves it to edge_in / with_edge, so a tracked
-    frame takes it only inside its gated window).
+    frame takes it only inside its gated window). local_edge: the same map inside
+    local_edge_box only (with_local_edge: the frames between two refreshes of a track reuse
+    it), None when not computed.
     """
 
     mean: F32Array
     noise_sigma: float
     frames_since_update: int = 0
     edge: F32Array | None = None
+    local_edge: F32Array | None = None
+    local_edge_box: BoxXYXY | None = None
 
     @property
     def size_wh(self) -> tuple[int, int]:
@@ -224,13 +228,18 @@ def gradient_magnitude(mean: F32Array) -> F32Array:
 def edge_in(bg: BackgroundModel, box: BoxXYXY) -> F32Array:
     """(y1 - y0, x1 - x0) float32 gradient magnitude of the background inside box.
 
-    The stored map's crop when there is one; else gradient_magnitude of the mean around the
+    The stored map's crop when there is one (the whole frame's, or the local one when box
+    lies inside it); else gradient_magnitude of the mean around the
     box (EDGE_MARGIN_PX more on each side, within the frame), cropped: the same values as
     the whole frame's map (both filters are 3x3 and reflect at the frame's own border only).
     """
     x0, y0, x1, y1 = box
     if bg.edge is not None:
         return bg.edge[y0:y1, x0:x1]
+    if bg.local_edge is not None and bg.local_edge_box is not None:
+        e0, f0, e1, f1 = bg.local_edge_box
+        if e0 <= x0 and f0 <= y0 and x1 <= e1 and y1 <= f1:
+            return bg.local_edge[y0 - f0 : y1 - f0, x0 - e0 : x1 - e0]
     w, h = bg.size_wh
     m = EDGE_MARGIN_PX
     a0, b0, a1, b1 = max(0, x0 - m), max(0, y0 - m), min(w, x1 + m), min(h, y1 + m)
@@ -242,6 +251,24 @@ def with_edge(bg: BackgroundModel) -> BackgroundModel:
     """bg with its whole-frame edge map (computed once per background, for whole-frame
     searches; bg itself if it has one)."""
     return bg if bg.edge is not None else replace(bg, edge=gradient_magnitude(bg.mean))
+
+
+def with_local_edge(bg: BackgroundModel, box: BoxXYXY, margin_px: int) -> BackgroundModel:
+    """bg holding the edge map (edge_in's values) over box: itself when its whole-frame or
+    local map already covers box, else with a local map over box grown by margin_px (within
+    the frame), so that the next frames' boxes, a few pixels away, still lie inside it."""
+    x0, y0, x1, y1 = box
+    if bg.edge is not None:
+        return bg
+    if bg.local_edge is not None and bg.local_edge_box is not None:
+        e0, f0, e1, f1 = bg.local_edge_box
+        if e0 <= x0 and f0 <= y0 and x1 <= e1 and y1 <= f1:
+            return bg
+    w, h = bg.size_wh
+    grown = (max(0, x0 - margin_px), max(0, y0 - margin_px), min(w, x1 + margin_px),
+             min(h, y1 + margin_px))  # fmt: skip
+    local = edge_in(replace(bg, local_edge=None, local_edge_box=None), grown)
+    return replace(bg, local_edge=local, local_edge_box=grown)
 
 
 def with_noise(bg: BackgroundModel, measured_sigma: float, weight: float) -> BackgroundModel:
