@@ -32,6 +32,13 @@ from calibration.camera_file import CameraIntrinsics
 from service.frame import Frame
 from service.geometry.pinhole import project_points
 from service.geometry.wingspan_range import fix_from_measurement
+from service.tracking.bearing_hold import (
+    bearing_fix,
+    bearing_measurement,
+    bearing_nis,
+    is_bearing_fix,
+    is_bearing_measurement,
+)
 from service.tracking.filter import ApproachFilter
 from service.tracking.heading import (
     TIP_FAR_SEEN,
@@ -64,6 +71,7 @@ from service.vision.background import (
     update_background,
     with_edge,
 )
+from service.vision.far_blob import fuselage_blob
 from service.vision.foreground import (
     ForegroundMask,
     difference,
@@ -90,6 +98,9 @@ MAX_SPAN_REFINE_RATIO = 1.4
 # span this far (relative) from the guess is measured again with the new span as the guess.
 LINE_AXIS_MIN_ASPECT = 3.0
 LINE_REGUESS = 0.15
+# Gate of a bearing-only fix on the prediction (chi-square, 2 dof, 99 %; the filter's own
+# gate is 3 dof, 99.9 %).
+BEARING_GATE_CHI2 = 9.21
 # Most fixes kept for the evidence of motion (3 s at 30 fps).
 MAX_MOTION_FIXES = 90
 
@@ -188,7 +199,14 @@ class ChainConfig:
     wing's (service.vision.target.fuselage_peak; measured 3-14 on rendered aircraft within
     2.5 km, median 1.6 on the cloud features the chain had measured); max_fuselage_offset:
     and the peak lies within this fraction of the span of the tips' midpoint (measured
-    <= 0.074 in a 20 deg crab; a larger crab needs a larger value).
+    <= 0.074 in a 20 deg crab; a larger crab needs a larger value);
+    bearing_hold_span_px / bearing_hold_s / bearing_min_snr / bearing_sigma_px: while
+    tracking below bearing_hold_span_px predicted span (0 = off), a frame whose span is not
+    measured gives a bearing-only fix on the fuselage blob found near the prediction
+    (service.vision.far_blob, at least bearing_min_snr times the noise, compact; 1-sigma
+    bearing_sigma_px), for at most bearing_hold_s after the track's last span fix: the
+    track follows the far aircraft and keeps its box protected in the background, its range
+    from the process model (service.tracking.bearing_hold; never evidence for `valid`).
     """
 
     wingspan_m: float
@@ -261,6 +279,10 @@ class ChainConfig:
     motion_k: float = 2.0
     min_fuselage_ratio: float = 2.5
     max_fuselage_offset: float = 0.1
+    bearing_hold_span_px: float = 28.0
+    bearing_hold_s: float = 3.0
+    bearing_min_snr: float = 6.0
+    bearing_sigma_px: float = 1.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.wingspan_m) and self.wingspan_m > 0):
@@ -504,8 +526,8 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
 ) -> tuple[Candidate | None, WingspanMeasurement | None, float, ImageYaw | None]:
     """Detect and measure in the window; returns (target, measurement, measured noise, the
     yaw the fin shows when cfg.fin_arm_m is set). gray_full: the whole frame in grey, when
-    the caller has it (a whole-frame search)."""
-    cfg = state.cfg
+    the caller has it (a whole-frame search). A far track whose span this frame does not
+    measure gets a bearing-only measurement on its fuselage (`_measure_bearing`)."""
     w, h = frame.size_wh
     x0, y0, x1, y1 = gate if gate is not None else (0, 0, w, h)
     if gray_full is not None and gate is None:
@@ -513,6 +535,90 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     else:
         gray = to_gray(frame.image[y0:y1, x0:x1])
     diff = difference(gray, bg.mean[y0:y1, x0:x1])
+    target, meas, noise, yaw = _measure_span(
+        state, bg, diff, (x0, y0, x1, y1), gate, expect, prefer, frame.size_wh
+    )
+    if meas is None:
+        hold = expect
+        if (
+            expect is None
+            and prefer is not None
+            and (
+                target is None
+                or score_candidate(target, _span_bounds(state, w), prefer) is not None
+            )
+        ):
+            # A whole-frame search of a tracked frame: held only while what it found does
+            # not make step switch to another target.
+            hold = prefer
+        meas = _measure_bearing(state, diff, (x0, y0), hold, max(noise, 0.5), frame.t_capture_s)
+    return target, meas, noise, yaw
+
+
+def _measure_bearing(  # noqa: PLR0917 - _measure's inputs
+    state: ChainState,
+    diff: np.ndarray,
+    origin_xy: tuple[int, int],
+    hold: Expectation | None,
+    sigma: float,
+    t_s: float,
+) -> WingspanMeasurement | None:
+    """The bearing-only measurement of a far track (cfg.bearing_hold_*): the fuselage blob
+    within a quarter of the predicted span plus the position slack of the prediction, while
+    the predicted span is below bearing_hold_span_px and the track's last span fix is at
+    most bearing_hold_s old (state.recent_fixes holds span fixes only)."""
+    cfg = state.cfg
+    if hold is None or not hold.span_px < cfg.bearing_hold_span_px:
+        return None
+    if not state.recent_fixes or float(t_s) - state.recent_fixes[-1][0] > cfg.bearing_hold_s:
+        return None
+    track = state.track
+    if track is None:
+        return None
+    half = 0.25 * hold.span_px + hold.slack_px
+    blob = fuselage_blob(diff, origin_xy, hold.centre_uv, half, sigma, cfg.bearing_min_snr)
+    if blob is None:
+        return None
+    pred = cfg.tracker.predict(track, float(t_s))
+    nis = bearing_nis(state.cam, pred.pos_cam_m, pred.cov_cam_m2, blob.centre_uv,
+                      cfg.bearing_sigma_px)  # fmt: skip
+    if not nis <= BEARING_GATE_CHI2:
+        # Outside the gate the filter would reject the fix and, after a few, restart the
+        # track on it: a track without a range.
+        return None
+    return bearing_measurement(blob.centre_uv, hold.span_px)
+
+
+def _measure_fix(
+    state: ChainState, meas: WingspanMeasurement | None, t_s: float
+) -> CameraFix | None:
+    """This frame's fix from its measurement: the pinhole range of the tips (paper B
+    section 2.2), or a bearing-only fix at the predicted span's range for a bearing-only
+    measurement (service.tracking.bearing_hold)."""
+    if meas is None:
+        return None
+    cfg = state.cfg
+    if is_bearing_measurement(meas):
+        centre = meas.tips_uv.mean(axis=0)
+        range_m = math.sqrt(state.cam.fx * state.cam.fy) * cfg.wingspan_m / meas.span_px
+        return bearing_fix(state.cam, centre, range_m, cfg.bearing_sigma_px, t_s)
+    return fix_from_measurement(state.cam, meas, cfg.wingspan_m, t_s)
+
+
+def _measure_span(  # noqa: PLR0917 - _measure's inputs
+    state: ChainState,
+    bg: BackgroundModel,
+    diff: np.ndarray,
+    window: BoxXYXY,
+    gate: BoxXYXY | None,
+    expect: Expectation | None,
+    prefer: Expectation | None,
+    size_wh: tuple[int, int],
+) -> tuple[Candidate | None, WingspanMeasurement | None, float, ImageYaw | None]:
+    """The wingspan measurement in the window (diff: its difference image); see _measure."""
+    cfg = state.cfg
+    w, h = size_wh
+    x0, y0, x1, y1 = window
     noise = bg.noise_sigma if gate is not None else robust_noise_sigma(diff)
     sigma = max(noise, 0.5)
     fg = _foreground(bg, diff, (x0, y0, x1, y1), sigma, cfg, expect)
@@ -810,7 +916,7 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
         target, meas, noise, yaw = _measure(state, bg, frame, gate, expect, prefer, gray_full)
     fix: CameraFix | None = None
     if meas is not None:
-        fix = fix_from_measurement(state.cam, meas, cfg.wingspan_m, t_s)
+        fix = _measure_fix(state, meas, t_s)
     if fix is not None and meas is not None and cfg.tip_chord_m > 0.0:
         fix = _with_chord(fix, meas, track, cfg)
     if fix is not None and yaw is not None:
@@ -913,7 +1019,7 @@ def _recent_fixes(
         return ()
     cfg = state.cfg
     hist = () if restarted and track.hits <= 1 else state.recent_fixes
-    if fix is not None:
+    if fix is not None and not is_bearing_fix(fix):
         x, y, z = (float(v) for v in fix.pos_cam_m)
         hist = (*hist, (fix.t_s, x, y, z))
     t_now = track.t_s
@@ -1001,7 +1107,7 @@ def _recent_scatter(
         return ()
     cfg = state.cfg
     hist = () if restarted and track.hits <= 1 else state.range_residuals
-    if fix is not None:
+    if fix is not None and not is_bearing_fix(fix):
         r_track = float(np.linalg.norm(track.x[:3]))
         factor = float(getattr(track, "heading_factor", 1.0))
         if not (math.isfinite(factor) and factor > 0.0):
