@@ -55,11 +55,18 @@ EDGE_PASSES = 3
 INNER_START = -2
 # Widest across-wing half window (pixels); the wing's cross profile near a tip counts out to
 # where it falls below CROSS_FRACTION of its peak (the peak sought within CROSS_CORE_PX of
-# the crude tip's line), plus CROSS_MARGIN_PX for the blur.
+# the crude tip's line), plus CROSS_MARGIN_PX. No margin beyond the 10 % point: what lies a
+# few pixels off the wing line without being wing (the codec's smear of the wing across its
+# blocks, the background's lag around the aircraft: 0.3-1.5 grey levels per pixel at 3-6 px
+# from the line on the seed-1..4 approaches, along the wing and past its tips) counted as
+# wing, past the tip too, and lengthened each tip; the side baseline (BASE_GAP_PX) lay
+# beyond it. 0.15 and 3 px before (session 6): the tip estimator on the chain's own
+# difference images at 300-800 m read spans +0.1-0.2 px long on lossless PNG, +0.2-0.6 px on
+# H.264, with a 20-40 % larger frame-to-frame scatter (docs/core.md).
 MAX_HALF_WIDTH_PX = 15
-CROSS_FRACTION = 0.15
+CROSS_FRACTION = 0.1
 CROSS_CORE_PX = 3.0
-CROSS_MARGIN_PX = 3.0
+CROSS_MARGIN_PX = 0.0
 # _strong_ends / _trim_crude_tips (spans of TRIM_MIN_SPAN_PX and more): the contrast of a
 # strong pixel (fraction of the blob's 90th percentile), the band across the wing line (a
 # fraction of the span, at least TRIM_MIN_BAND_PX to either side), where along the half span
@@ -289,8 +296,8 @@ def _profile_half_width(  # noqa: PLR0917 - the patch, the tip and its frame
     noise joined by the linking): summed across, it drags the edge. The cross profile
     g(t) = sum over s in [-inner, -2] of the signed difference, taken over the mask's
     extent, is followed out from its peak near the wing line while it stays above
-    CROSS_FRACTION of the peak; the half window is that extent plus a blur margin, never
-    wider than the mask's.
+    CROSS_FRACTION of the peak; the half window is that extent plus CROSS_MARGIN_PX (none:
+    the 10 % point already holds the blur), at least 3 px, never wider than the mask's.
     """
     normal = np.array([-outward[1], outward[0]])
     s, _ = steps(-inner_px, -2 + STEP_PX / 2, STEP_PX)
