@@ -92,6 +92,18 @@ TAPER_MAX_FALL = 0.5
 # window that moves the edge by 0.1-0.2 px per tip, always the same way while it lasts.
 BASE_GAP_PX = 1.0
 BASE_WIDTH_PX = 3.0
+# From this crude span (pixels) each tip's edge is the point where its profile falls to
+# HALF_LEVEL of the area method's plateau (walking out from TAIL_INNER_PX inside the area
+# edge, linear interpolation), instead of the area edge. Off (infinite) by default. Measured
+# with 100 px (~300 m for the simulator's aircraft) on the approach seeds 1-4 (docs/core.md,
+# session 6): < 300 m range RMSE 0.661 -> 0.502 m (mp4v) and 0.296 -> 0.201 m (H.264
+# 8 Mbit/s), 300-800 m unchanged, 0 wild; its frame-to-frame scatter is 30-40 % lower. But
+# the seed-1 crab 0 within 300 m got worse (mp4v 0.352 -> 0.673 m; crab 20 0.416 -> 0.380 m)
+# and the tip-chord fractions of the span model were fitted with the area edge: not on
+# until that is understood. Used from every span (1.0) it read 0.1-0.2 px short where the
+# wing tapers and 300-800 m got worse (mp4v 0.860 -> 1.063 %).
+HALF_EDGE_MIN_SPAN_PX = math.inf
+HALF_LEVEL = 0.5
 # Sampling step along and across the wing, pixels.
 STEP_PX = 0.5
 # Floor on the span sigma: what the model cannot know (PSF asymmetry, compression).
@@ -122,11 +134,14 @@ def refine_tip(
     half_width_px: int,
     inner_px: int,
     noise_sigma: float,
+    half_edge: bool = False,
 ) -> TipEstimate | None:
     """Refine one tip by the area method; None when the plateau is not above the noise.
 
     crude_uv: (2,) the binary end point; outward: (2,) unit vector along the wing, away from
-    the aircraft; half_width_px: half the across-wing window; inner_px: plateau length.
+    the aircraft; half_width_px: half the across-wing window; inner_px: plateau length;
+    half_edge: the edge is then where the profile falls to HALF_LEVEL of the area method's
+    plateau (_half_crossing), near the area edge.
     """
     normal = np.array([-outward[1], outward[0]])
     # Half-pixel steps: a unit-step sum of bilinear samples on a rotated grid is not the
@@ -193,6 +208,8 @@ def refine_tip(
             break
         s_tip, plateau, s0 = e_new, p_new, first - 0.5 * STEP_PX
         n_tail, n_plat = a1 - a0, p1 - p0
+    if half_edge and math.isfinite(s_tip) and plateau > 0:
+        s_tip = _half_crossing(s_v, profile, s_tip, plateau)
     snr = plateau / max(sigma_n_row, 1e-6)
     if not math.isfinite(s_tip) or plateau <= 0 or snr < 1.5 or n_tail == 0:
         return None
@@ -207,6 +224,30 @@ def refine_tip(
     sigma_s = math.hypot(sigma_s, rel_plateau * (s_tip - s0))
     uv = crude_uv + s_tip * outward + t_c * normal
     return TipEstimate(np.asarray(uv, dtype=np.float64), float(sigma_s), float(snr))
+
+
+def _half_crossing(
+    s_values: tuple[float, ...], profile: FloatArray, area_edge: float, plateau: float
+) -> float:
+    """Where the profile (along s_values, ascending) first falls below HALF_LEVEL of the
+    plateau, walking out from TAIL_INNER_PX inside the area edge; linear interpolation
+    between the two samples around it. The area edge when the walk starts below the level
+    or never gets there.
+
+    For a symmetric blur of a flat wing's end the half-level point is the end itself, like
+    the area edge, but a low skirt past the tip (the codec's smear of the tip across its
+    blocks, the blur's far tail) does not move it.
+    """
+    level = HALF_LEVEL * plateau
+    pv = profile.tolist()
+    i0 = between(s_values, area_edge - TAIL_INNER_PX - 1e-9, math.inf)[0]
+    for i in range(max(i0, 1), len(pv)):
+        if pv[i] < level:
+            if pv[i - 1] < level:
+                return area_edge
+            f = (pv[i - 1] - level) / (pv[i - 1] - pv[i])
+            return float(s_values[i - 1] + f * (s_values[i] - s_values[i - 1]))
+    return area_edge
 
 
 @functools.lru_cache(maxsize=64)
@@ -426,6 +467,7 @@ def measure_wingtips(
             return None
         axis = e / n_e
         inner = min(max(round(0.25 * n_e), 4), 40)
+        half_edge = n_e >= HALF_EDGE_MIN_SPAN_PX
         left = refine_tip(
             diff,
             origin_xy,
@@ -436,6 +478,7 @@ def measure_wingtips(
             ),
             inner_px=inner,
             noise_sigma=noise_sigma,
+            half_edge=half_edge,
         )
         right = refine_tip(
             diff,
@@ -447,6 +490,7 @@ def measure_wingtips(
             ),
             inner_px=inner,
             noise_sigma=noise_sigma,
+            half_edge=half_edge,
         )
         if left is None or right is None:
             return None
