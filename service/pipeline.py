@@ -1212,6 +1212,8 @@ def _output(
     gate: BoxXYXY | None,
     consistent: bool = True,
 ) -> TrackOutput:
+    if meas is not None and meas.bearing_only:
+        meas = None  # no span was measured: the bearing-only fix says what was
     if track is None:
         return TrackOutput(
             frame.seq, t_s, False, TrackStatus.SEARCHING, measurement=meas, fix=fix, gate_xyxy=gate

@@ -121,7 +121,7 @@ def row_from(out: TrackOutput, guidance: Guidance | None, t_unix_s: float) -> Tr
         cross_track_m=None if g is None else _f(g.cross_track_m),
         glide_path_deviation_m=None if g is None else _f(g.glide_path_deviation_m),
         span_px=None if m is None else _f(m.span_px),
-        meas_range_m=None if out.fix is None else _f(out.fix.range_m),
+        meas_range_m=None if out.fix is None or out.fix.bearing_only else _f(out.fix.range_m),
     )
 
 

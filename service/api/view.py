@@ -109,7 +109,9 @@ def track_view(
                 tips_uv=[[float(t[0]), float(t[1])] for t in tips],
                 span_px=float(m.span_px),
                 quality=float(m.quality) if math.isfinite(m.quality) else 0.0,
-                meas_range_m=None if out.fix is None else _fin(out.fix.range_m),
+                meas_range_m=None
+                if out.fix is None or out.fix.bearing_only
+                else _fin(out.fix.range_m),
             )
     acc = None
     if g is not None:

@@ -8,6 +8,9 @@ CSV row per decoded frame. Columns:
     vx_mps, vy_mps, vz_mps, sigma_x_m, sigma_y_m, sigma_z_m, protection_level_m   the track
     status, span_px, sigma_span_px, quality, meas_range_m, sigma_range_m,   this frame's
     meas_x_m, meas_y_m, meas_z_m, tip_l_u, tip_l_v, tip_r_u, tip_r_v        raw measurement
+    fix_kind                    span (the wingspan measured), bearing (a far track held on its
+                                fuselage: meas_x/y/z on the ray at the predicted range, the
+                                span and range columns empty) or empty (no fix)
 
 --search-every N searches the whole frame only every N-th frame while there is no track
 (service.pipeline.ChainConfig.search_every; default 1, every frame).
@@ -88,6 +91,7 @@ COLUMNS = (
     "tip_l_v",
     "tip_r_u",
     "tip_r_v",
+    "fix_kind",
 )
 
 # OpenCV worker threads for the chain (1: its calls run in the calling thread, see above).
@@ -242,9 +246,11 @@ def row_for(out: TrackOutput) -> list[str]:
     row.append(_fmt(out.protection_level_m) if out.valid else "")
     row.append(str(out.status))
     row += [_fmt(m.span_px), _fmt(m.sigma_span_px), _fmt(m.quality)] if m else ["", "", ""]
-    row += [_fmt(fix.range_m), _fmt(fix.sigma_range_m)] if fix else ["", ""]
+    ranged = fix is not None and not fix.bearing_only
+    row += [_fmt(fix.range_m), _fmt(fix.sigma_range_m)] if fix and ranged else ["", ""]
     row += [_fmt(float(v)) for v in fix.pos_cam_m] if fix else ["", "", ""]
     row += [_fmt(float(v), 3) for v in m.tips_uv.reshape(-1)] if m else ["", "", "", ""]
+    row.append("" if fix is None else "bearing" if fix.bearing_only else "span")
     return row
 
 

@@ -15,9 +15,10 @@ evidence of motion; service.pipeline) skip it (`is_bearing_fix`), and the range 
 leaves grows with the coast, so the protection level keeps a bearing-held track invalid
 until span fixes bring the range back.
 
-Through the chain the fix travels as a WingspanMeasurement whose span sigma is
-BEARING_SPAN_SIGMA_RATIO times its span (no span measurement has that: its span would be
-meaningless), tips placed on the predicted span about the blob's centre.
+Through the chain the fix travels as a WingspanMeasurement with bearing_only set (its span
+sigma BEARING_SPAN_SIGMA_RATIO times its span, tips placed on the predicted span about the
+blob's centre); the chain's output carries the bearing-only CameraFix, not that
+measurement, so no consumer takes the predicted span for a measured one.
 """
 
 from __future__ import annotations
@@ -50,14 +51,12 @@ def bearing_measurement(centre_uv: FloatArray, span_px: float) -> WingspanMeasur
     half = np.array([0.5 * span_px, 0.0])
     tips = np.array([c - half, c + half])
     return WingspanMeasurement(tips, float(span_px), BEARING_SPAN_SIGMA_RATIO * span_px,
-                               BEARING_QUALITY)  # fmt: skip
+                               BEARING_QUALITY, bearing_only=True)  # fmt: skip
 
 
 def is_bearing_measurement(meas: WingspanMeasurement | None) -> bool:
-    """Whether meas is a bearing-only measurement (its span sigma is the marker's)."""
-    if meas is None or not meas.span_px > 0:
-        return False
-    return bool(meas.sigma_span_px >= 0.99 * BEARING_SPAN_SIGMA_RATIO * meas.span_px)
+    """Whether meas is a bearing-only measurement."""
+    return meas is not None and meas.bearing_only
 
 
 def bearing_fix(
@@ -88,14 +87,13 @@ def bearing_fix(
         cov_cam_m2=np.asarray(cov, dtype=np.float64),
         range_m=float(range_m),
         sigma_range_m=float(sigma_r),
+        bearing_only=True,
     )
 
 
 def is_bearing_fix(fix: CameraFix | None) -> bool:
     """Whether fix carries no range information (a bearing-only fix)."""
-    if fix is None or not fix.range_m > 0:
-        return False
-    return bool(fix.sigma_range_m >= 0.99 * BEARING_RANGE_SIGMA_FRAC * fix.range_m)
+    return fix is not None and fix.bearing_only
 
 
 def bearing_nis(

@@ -30,7 +30,9 @@ class WingspanMeasurement:
     span_px: distance between the tips in pixels. quality: 0..1 (1 = clean, sharp, unoccluded).
     sigma_span_px: 1-sigma uncertainty of span_px. fuselage_offset_frac: where the fuselage
     stands between the tips, from their midpoint as a fraction of the span (None when not
-    taken; service.vision.target.fuselage_peak).
+    taken; service.vision.target.fuselage_peak). bearing_only: not a wingspan measurement but
+    the direction of a far track's fuselage (service.tracking.bearing_hold): tips placed on
+    the predicted span about it, no span measured.
     """
 
     tips_uv: FloatArray
@@ -38,6 +40,7 @@ class WingspanMeasurement:
     sigma_span_px: float
     quality: float
     fuselage_offset_frac: float | None = None
+    bearing_only: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,6 +68,9 @@ class CameraFix:
     sigma_chord_ratio: float = 0.0
     # The blur of a thin tip corner over the span (pixels / span_px; 0 = none).
     chord_blur_ratio: float = 0.0
+    # A bearing-only fix (service.tracking.bearing_hold): direction measured, range the
+    # track's own prediction (sigma_range_m says so); never evidence of the range.
+    bearing_only: bool = False
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from service.commands.track import COLUMNS, row_for
 from service.frame import Frame
 from service.geometry.pinhole import project_points
 from service.geometry.wingspan_range import fix_from_measurement
@@ -17,6 +18,7 @@ from service.pipeline import (
     _expectation,
     _measure,
     _measure_fix,
+    _output,
     _recent_fixes,
     _recent_scatter,
     initial_state,
@@ -109,3 +111,31 @@ def test_bearing_fixes_are_no_evidence_for_valid() -> None:
     track = cfg.tracker.advance(state.track, fix, t)
     assert _recent_fixes(state, track, fix, restarted=False) == state.recent_fixes
     assert _recent_scatter(state, track, fix, restarted=False) == state.range_residuals
+
+
+def test_a_bearing_frame_is_reported_as_such() -> None:
+    """The chain's output for a held frame: no wingspan measurement, the bearing-only fix;
+    the track CSV leaves the span and range columns empty and says fix_kind bearing."""
+    cfg = ChainConfig(wingspan_m=B, tracker=ApproachFilter())
+    state = _held_state(cfg)
+    t = 1.0 / 30.0
+    _, meas, _, _ = _measure_only_fuselage(state, t)
+    fix = _measure_fix(state, meas, t)
+    assert meas is not None and meas.bearing_only and fix is not None and fix.bearing_only
+    track = cfg.tracker.advance(state.track, fix, t)
+    out = _output(Frame(np.zeros((360, 640), np.uint8), t, 1), t_s=t, track=track, meas=meas,
+                  fix=fix, gate=None)  # fmt: skip
+    assert out.measurement is None and out.fix is fix
+    row = dict(zip(COLUMNS, row_for(out), strict=True))
+    assert row["fix_kind"] == "bearing"
+    assert row["span_px"] == row["meas_range_m"] == row["sigma_range_m"] == row["tip_l_u"] == ""
+    assert row["meas_z_m"] != ""
+    span = fix_from_measurement(
+        CAM, WingspanMeasurement(np.array([[LEFT, V0], [RIGHT, V0]]), RIGHT - LEFT, 1.0, 0.5),
+        B, t,
+    )  # fmt: skip
+    assert span is not None and not span.bearing_only
+    row = dict(zip(COLUMNS, row_for(replace(out, fix=span)), strict=True))
+    assert row["fix_kind"] == "span" and row["meas_range_m"] != ""
+    row = dict(zip(COLUMNS, row_for(replace(out, fix=None)), strict=True))
+    assert row["fix_kind"] == ""
