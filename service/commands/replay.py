@@ -3,8 +3,9 @@
 The session must have been recorded with `recorder.record_frames: true`. Its frames carry
 their original capture times, and the session holds the station, camera intrinsics,
 wingspan, aircraft model (fin arm, tip chord) and sun direction it was recorded with, so the
-replay runs the station's own chain (service.runtime.station_chain) and needs nothing else. The new track is recorded as
-a new session (reason "replay of N") and, with --out, written as CSV.
+replay runs the station's own chain (service.runtime.station_chain) and needs nothing else.
+The new track is recorded as a new session (reason "replay of N") and, with --out, written
+as CSV.
 """
 
 from __future__ import annotations
