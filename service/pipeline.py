@@ -102,6 +102,8 @@ LINE_REGUESS = 0.15
 # Gate of a bearing-only fix on the prediction (chi-square, 2 dof, 99 %; the filter's own
 # gate is 3 dof, 99.9 %).
 BEARING_GATE_CHI2 = 9.21
+# A track whose range grows faster than this flies away (_receding), m/s.
+RECEDING_MPS = 2.0
 # Most fixes kept for the evidence of motion (3 s at 30 fps).
 MAX_MOTION_FIXES = 90
 
@@ -646,7 +648,7 @@ def _measure_span(  # noqa: PLR0917 - _measure's inputs
     far = expect if expect is not None and expect.span_px < cfg.line_track_span_px else None
     meas = None
     if target is not None and not (far is not None and _off(target, far)):
-        meas = _measure_tips(diff, (x0, y0), target, sigma, cfg, expect)
+        meas = _measure_tips(diff, (x0, y0), target, sigma, cfg, expect, _receding(state.track))
     if meas is None and far is not None and cfg.line_at_prediction:
         # A far aircraft's blob is often joined to cloud residue around it (and then too
         # large for the gate) or missing: measure the wing line where the track predicts it.
@@ -761,8 +763,10 @@ def _measure_tips(  # noqa: PLR0917 - the stage inputs in chain order
     sigma: float,
     cfg: ChainConfig,
     expect: Expectation | None,
+    receding: bool = False,
 ) -> WingspanMeasurement | None:
-    """The wing tips of the target, by the method for its size.
+    """The wing tips of the target, by the method for its size (receding: the track's
+    aircraft flies away, see _receding).
 
     Tracking: the thin-line method (service.vision.line_tips) below line_span_px predicted
     span, the mask's end points refined (service.vision.wingtips) above. Searching: the mask
@@ -773,8 +777,8 @@ def _measure_tips(  # noqa: PLR0917 - the stage inputs in chain order
     if expect is not None:
         if expect.span_px < cfg.line_track_span_px:
             return _measure_line(diff, origin_xy, target, sigma, expect.span_px, widen=False)
-        return _measure_mask(diff, origin_xy, target, sigma, cfg)
-    meas = _measure_mask(diff, origin_xy, target, sigma, cfg)
+        return _measure_mask(diff, origin_xy, target, sigma, cfg, receding)
+    meas = _measure_mask(diff, origin_xy, target, sigma, cfg, receding)
     if target.span_px >= 0.5 * cfg.line_span_px or (
         meas is not None and meas.span_px >= cfg.line_span_px
     ):
@@ -783,12 +787,42 @@ def _measure_tips(  # noqa: PLR0917 - the stage inputs in chain order
     return line if line is not None and line.span_px < cfg.line_span_px else None
 
 
-def _measure_mask(
-    diff: np.ndarray, origin_xy: tuple[int, int], target: Candidate, sigma: float, cfg: ChainConfig
+def _receding(track: TrackState | None) -> bool:
+    """Whether the track's aircraft flies away from the camera (its range grows faster than
+    RECEDING_MPS by two sigma of the filter's range rate): a departure, whose tips are then
+    measured with the wide across-wing window (service.vision.wingtips.WIDE_CROSS_FRACTION;
+    the narrow one let a tip latch off the wing there). False without a track (an aircraft
+    acquired is taken to approach, the station's case) or while its speed is unsure.
+    Measured (seed-1 departure, H.264 8M): 0 wild valid rows again (3 with the narrow window
+    everywhere), but < 300 m 0.214 -> 0.550 m and 281 -> 145 valid rows against the wide
+    window everywhere, from the frames of each new track before its velocity shows it
+    receding. Without the two sigma, held far approach tracks read as receding now and then
+    (approach 300-800 m 0.86 -> 1.56 %, mp4v seed 1); the other way round (wide unless known
+    to approach) 1.75 %: tracks restart at rest."""
+    if track is None:
+        return False
+    p, v = track.x[:3], track.x[3:]
+    r = float(np.linalg.norm(p))
+    if not (r > 0.0 and math.isfinite(r)):
+        return False
+    u = p / r
+    rate_sigma = math.sqrt(max(float(u @ track.p[3:, 3:] @ u), 0.0))
+    return float(v @ u) - 2.0 * rate_sigma > RECEDING_MPS
+
+
+def _measure_mask(  # noqa: PLR0917 - _measure_tips' inputs
+    diff: np.ndarray,
+    origin_xy: tuple[int, int],
+    target: Candidate,
+    sigma: float,
+    cfg: ChainConfig,
+    receding: bool = False,
 ) -> WingspanMeasurement | None:
     """The mask's end points refined from the grey levels (service.vision.wingtips), or None
     when the refinement fails or runs far from the blob's own span."""
-    meas = measure_wingtips(diff, origin_xy, target, sigma, cfg.tip_iterations)
+    meas = measure_wingtips(
+        diff, origin_xy, target, sigma, cfg.tip_iterations, wide_window=receding
+    )
     if meas is None or target.aspect < cfg.min_aspect:
         return None
     if not 1.0 / MAX_SPAN_REFINE_RATIO < meas.span_px / target.span_px < MAX_SPAN_REFINE_RATIO:

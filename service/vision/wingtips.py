@@ -67,6 +67,12 @@ MAX_HALF_WIDTH_PX = 15
 CROSS_FRACTION = 0.1
 CROSS_CORE_PX = 3.0
 CROSS_MARGIN_PX = 0.0
+# The session-5 window (CROSS_FRACTION 0.15 plus a 3 px blur margin), kept for a receding
+# aircraft (`measure_wingtips(wide_window=True)`): on the seed-1 departure the narrow window
+# let a tip latch on something 7 px off the wing line and 15 px past the tip (3 valid rows
+# > 20 % off on H.264), where the wide one failed the refinement and measured nothing.
+WIDE_CROSS_FRACTION = 0.15
+WIDE_CROSS_MARGIN_PX = 3.0
 # _strong_ends / _trim_crude_tips (spans of TRIM_MIN_SPAN_PX and more): the contrast of a
 # strong pixel (fraction of the blob's 90th percentile), the band across the wing line (a
 # fraction of the span, at least TRIM_MIN_BAND_PX to either side), where along the half span
@@ -330,6 +336,7 @@ def _profile_half_width(  # noqa: PLR0917 - the patch, the tip and its frame
     outward: FloatArray,
     inner_px: int,
     mask_half_px: int,
+    wide: bool = False,
 ) -> int:
     """Across-wing half window from the wing's own cross profile just inside the tip.
 
@@ -338,8 +345,11 @@ def _profile_half_width(  # noqa: PLR0917 - the patch, the tip and its frame
     g(t) = sum over s in [-inner, -2] of the signed difference, taken over the mask's
     extent, is followed out from its peak near the wing line while it stays above
     CROSS_FRACTION of the peak; the half window is that extent plus CROSS_MARGIN_PX (none:
-    the 10 % point already holds the blur), at least 3 px, never wider than the mask's.
+    the 10 % point already holds the blur), at least 3 px, never wider than the mask's;
+    wide: WIDE_CROSS_FRACTION and WIDE_CROSS_MARGIN_PX instead (a receding aircraft).
     """
+    fraction = WIDE_CROSS_FRACTION if wide else CROSS_FRACTION
+    margin = WIDE_CROSS_MARGIN_PX if wide else CROSS_MARGIN_PX
     normal = np.array([-outward[1], outward[0]])
     s, _ = steps(-inner_px, -2 + STEP_PX / 2, STEP_PX)
     t, t_v = steps(-mask_half_px, mask_half_px + STEP_PX / 2, STEP_PX)
@@ -357,12 +367,12 @@ def _profile_half_width(  # noqa: PLR0917 - the patch, the tip and its frame
     if not peak > 0:
         return mask_half_px
     lo = hi = i_pk
-    while lo > 0 and g_v[lo - 1] > CROSS_FRACTION * peak:
+    while lo > 0 and g_v[lo - 1] > fraction * peak:
         lo -= 1
-    while hi < len(g_v) - 1 and g_v[hi + 1] > CROSS_FRACTION * peak:
+    while hi < len(g_v) - 1 and g_v[hi + 1] > fraction * peak:
         hi += 1
     extent = max(abs(t_v[lo]), abs(t_v[hi]))
-    return int(min(mask_half_px, max(3, math.ceil(extent + CROSS_MARGIN_PX))))
+    return int(min(mask_half_px, max(3, math.ceil(extent + margin))))
 
 
 def _strong_ends(
@@ -451,10 +461,13 @@ def measure_wingtips(
     cand: Candidate,
     noise_sigma: float,
     iterations: int = 2,
+    *,
+    wide_window: bool = False,
 ) -> WingspanMeasurement | None:
     """Refined tips of a candidate: tips_uv (2, 2), span and its sigma in pixels, quality 0..1.
 
-    Falls back to None when either tip has no usable grey-level plateau.
+    Falls back to None when either tip has no usable grey-level plateau. wide_window: the
+    session-5 across-wing window (a receding aircraft, see WIDE_CROSS_FRACTION).
     """
     tips = cand.crude_tips_uv.copy()
     if cand.span_px >= TRIM_MIN_SPAN_PX:
@@ -474,7 +487,13 @@ def measure_wingtips(
             crude_uv=tips[0],
             outward=-axis,
             half_width_px=_profile_half_width(
-                diff, origin_xy, tips[0], -axis, inner, _half_width(cand, tips[0], axis, inner)
+                diff,
+                origin_xy,
+                tips[0],
+                -axis,
+                inner,
+                _half_width(cand, tips[0], axis, inner),
+                wide_window,
             ),
             inner_px=inner,
             noise_sigma=noise_sigma,
@@ -486,7 +505,13 @@ def measure_wingtips(
             crude_uv=tips[1],
             outward=axis,
             half_width_px=_profile_half_width(
-                diff, origin_xy, tips[1], axis, inner, _half_width(cand, tips[1], axis, inner)
+                diff,
+                origin_xy,
+                tips[1],
+                axis,
+                inner,
+                _half_width(cand, tips[1], axis, inner),
+                wide_window,
             ),
             inner_px=inner,
             noise_sigma=noise_sigma,

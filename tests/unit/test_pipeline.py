@@ -10,11 +10,13 @@ from service.pipeline import (
     ChainState,
     _image_sigma_px,
     _keep_old_inside,
+    _receding,
     initial_state,
     reset_background,
     step,
 )
 from service.tracking.output import TrackOutput, TrackStatus
+from service.tracking.tracker import TrackState
 from service.vision.background import BackgroundModel
 from tests.unit.vision.synthetic import sky_with_aircraft
 
@@ -226,3 +228,18 @@ def test_decimated_search_acquires_and_reacquires_after_a_loss() -> None:
     )
     assert sum(o.valid for o in outs[30 + len(gap) :]) >= 10
     assert not all(searched)  # the search was decimated
+
+
+def test_receding_needs_a_sure_outbound_range_rate() -> None:
+    """Only a track whose range surely grows gets the wide across-wing window (a departure);
+    none, a young one (velocity unknown) and an approaching one keep the narrow one."""
+    def track(v: tuple[float, float, float], sigma_v: float) -> TrackState:
+        x = np.array([10.0, -20.0, 400.0, *v])
+        p = np.diag([4.0, 4.0, 25.0, sigma_v**2, sigma_v**2, sigma_v**2])
+        return TrackState(x, p, 0.0, TrackStatus.CONFIRMED, 10, 0, 0.0, 0)
+
+    assert _receding(None) is False
+    assert _receding(track((0.5, -1.0, 30.0), 0.5)) is True
+    assert _receding(track((0.5, -1.0, 30.0), 60.0)) is False  # a new track: speed unknown
+    assert _receding(track((0.5, -1.0, -30.0), 0.5)) is False  # approaching
+    assert _receding(track((0.0, 0.0, 3.0), 1.0)) is False  # not surely faster than 2 m/s
