@@ -233,6 +233,7 @@ def test_decimated_search_acquires_and_reacquires_after_a_loss() -> None:
 def test_receding_needs_a_sure_outbound_range_rate() -> None:
     """Only a track whose range surely grows gets the wide across-wing window (a departure);
     none, a young one (velocity unknown) and an approaching one keep the narrow one."""
+
     def track(v: tuple[float, float, float], sigma_v: float) -> TrackState:
         x = np.array([10.0, -20.0, 400.0, *v])
         p = np.diag([4.0, 4.0, 25.0, sigma_v**2, sigma_v**2, sigma_v**2])
