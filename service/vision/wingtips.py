@@ -92,18 +92,23 @@ TAPER_MAX_FALL = 0.5
 # window that moves the edge by 0.1-0.2 px per tip, always the same way while it lasts.
 BASE_GAP_PX = 1.0
 BASE_WIDTH_PX = 3.0
-# From this crude span (pixels) each tip's edge is the point where its profile falls to
-# HALF_LEVEL of the area method's plateau (walking out from TAIL_INNER_PX inside the area
-# edge, linear interpolation), instead of the area edge. Off (infinite) by default. Measured
-# with 100 px (~300 m for the simulator's aircraft) on the approach seeds 1-4 (docs/core.md,
-# session 6): < 300 m range RMSE 0.661 -> 0.502 m (mp4v) and 0.296 -> 0.201 m (H.264
-# 8 Mbit/s), 300-800 m unchanged, 0 wild; its frame-to-frame scatter is 30-40 % lower. But
-# the seed-1 crab 0 within 300 m got worse (mp4v 0.352 -> 0.673 m; crab 20 0.416 -> 0.380 m)
-# and the tip-chord fractions of the span model were fitted with the area edge: not on
-# until that is understood. Used from every span (1.0) it read 0.1-0.2 px short where the
-# wing tapers and 300-800 m got worse (mp4v 0.860 -> 1.063 %).
-HALF_EDGE_MIN_SPAN_PX = math.inf
+# From HALF_EDGE_MIN_SPAN_PX crude span (pixels) each tip's edge moves towards the point where
+# its profile falls to HALF_LEVEL of the area method's plateau (walking out from
+# TAIL_INNER_PX inside the area edge, linear interpolation): the weight of that point rises
+# linearly from 0 there to 1 at HALF_EDGE_MIN_SPAN_PX + HALF_EDGE_RAMP_PX (0: a step), the
+# rest is the area edge's. 100 px is ~300 m for the simulator's aircraft, 160 px ~190 m.
+# Its frame-to-frame scatter is 30-40 % lower; at 250-300 m it reads the span 0.1-0.2 px
+# shorter than the area edge, which is right on the approaches (seeds 1-4: the area edge
+# +0.1-0.35 px long) and wrong on the seed-1 crab 0 (mp4v: the area edge within 0.1 px).
+# Measured (docs/core.md, session 6; seeds 1-4 mean < 300 m range RMSE, mp4v / H.264
+# 8 Mbit/s, 300-800 m unchanged): off 0.641 / 0.296 m; a step at 100 px 0.491 / 0.210 m but
+# the seed-1 crab 0 0.352 -> 0.673 m (mp4v) and 6 wild departure rows; a 30 px ramp crab 0
+# 0.450 m and 8 wild H.264 departure rows; this 60 px ramp 0.628 / 0.242 m, crab 0
+# 0.383 / 0.337 m (off 0.352 / 0.371), the other seed-1 scenarios better or equal. Used from
+# every span it read 0.1-0.2 px short where the wing tapers and 300-800 m got worse.
+HALF_EDGE_MIN_SPAN_PX = 100.0
 HALF_LEVEL = 0.5
+HALF_EDGE_RAMP_PX = 60.0
 # Sampling step along and across the wing, pixels.
 STEP_PX = 0.5
 # Floor on the span sigma: what the model cannot know (PSF asymmetry, compression).
@@ -134,14 +139,15 @@ def refine_tip(
     half_width_px: int,
     inner_px: int,
     noise_sigma: float,
-    half_edge: bool = False,
+    half_edge: float = 0.0,
 ) -> TipEstimate | None:
     """Refine one tip by the area method; None when the plateau is not above the noise.
 
     crude_uv: (2,) the binary end point; outward: (2,) unit vector along the wing, away from
     the aircraft; half_width_px: half the across-wing window; inner_px: plateau length;
-    half_edge: the edge is then where the profile falls to HALF_LEVEL of the area method's
-    plateau (_half_crossing), near the area edge.
+    half_edge: the weight, in [0, 1] (True = 1), of the point where the profile falls to
+    HALF_LEVEL of the area method's plateau (_half_crossing, near the area edge) against the
+    area edge.
     """
     normal = np.array([-outward[1], outward[0]])
     # Half-pixel steps: a unit-step sum of bilinear samples on a rotated grid is not the
@@ -208,8 +214,9 @@ def refine_tip(
             break
         s_tip, plateau, s0 = e_new, p_new, first - 0.5 * STEP_PX
         n_tail, n_plat = a1 - a0, p1 - p0
-    if half_edge and math.isfinite(s_tip) and plateau > 0:
-        s_tip = _half_crossing(s_v, profile, s_tip, plateau)
+    w_half = min(max(float(half_edge), 0.0), 1.0)
+    if w_half > 0.0 and math.isfinite(s_tip) and plateau > 0:
+        s_tip += w_half * (_half_crossing(s_v, profile, s_tip, plateau) - s_tip)
     snr = plateau / max(sigma_n_row, 1e-6)
     if not math.isfinite(s_tip) or plateau <= 0 or snr < 1.5 or n_tail == 0:
         return None
@@ -224,6 +231,17 @@ def refine_tip(
     sigma_s = math.hypot(sigma_s, rel_plateau * (s_tip - s0))
     uv = crude_uv + s_tip * outward + t_c * normal
     return TipEstimate(np.asarray(uv, dtype=np.float64), float(sigma_s), float(snr))
+
+
+def _half_edge_weight(span_px: float) -> float:
+    """refine_tip's half_edge weight at a crude span: 0 below HALF_EDGE_MIN_SPAN_PX, rising
+    linearly to 1 over HALF_EDGE_RAMP_PX (a step when that is 0)."""
+    over = span_px - HALF_EDGE_MIN_SPAN_PX
+    if not over >= 0.0:
+        return 0.0
+    if not HALF_EDGE_RAMP_PX > 0.0:
+        return 1.0
+    return min(over / HALF_EDGE_RAMP_PX, 1.0)
 
 
 def _half_crossing(
@@ -467,7 +485,7 @@ def measure_wingtips(
             return None
         axis = e / n_e
         inner = min(max(round(0.25 * n_e), 4), 40)
-        half_edge = n_e >= HALF_EDGE_MIN_SPAN_PX
+        half_edge = _half_edge_weight(n_e)
         left = refine_tip(
             diff,
             origin_xy,

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
+from service.vision import wingtips
 from service.vision.wingtips import refine_tip
 
 SS = 16  # supersampling
@@ -81,3 +82,31 @@ def test_a_low_skirt_past_the_tip_moves_the_half_level_edge_less(
     half = _edge(diff, half_edge=True) - END_X
     assert area > 0.2  # the area method holds the whole skirt
     assert half < area - 0.05
+
+
+def test_a_partial_weight_lies_between_the_two_edges() -> None:
+    diff = _tip(0.25, 2.0)
+    area = _edge(diff, half_edge=False)
+    half = _edge(diff, half_edge=True)
+    est = refine_tip(
+        diff,
+        (0, 0),
+        crude_uv=np.array([79.0, ROW]),
+        outward=np.array([1.0, 0.0]),
+        half_width_px=5,
+        inner_px=12,
+        noise_sigma=0.5,
+        half_edge=0.25,
+    )
+    assert est is not None
+    assert float(est.uv[0]) == pytest.approx(area + 0.25 * (half - area), abs=1e-9)
+
+
+def test_the_weight_ramps_from_the_threshold(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(wingtips, "HALF_EDGE_MIN_SPAN_PX", 100.0)
+    monkeypatch.setattr(wingtips, "HALF_EDGE_RAMP_PX", 60.0)
+    weights = [wingtips._half_edge_weight(x) for x in (50.0, 99.9, 100.0, 130.0, 160.0, 400.0)]
+    assert weights == pytest.approx([0.0, 0.0, 0.0, 0.5, 1.0, 1.0])
+    monkeypatch.setattr(wingtips, "HALF_EDGE_RAMP_PX", 0.0)
+    assert wingtips._half_edge_weight(99.9) == 0.0
+    assert wingtips._half_edge_weight(100.0) == 1.0
