@@ -38,7 +38,7 @@ def _tip(skirt_frac: float, skirt_px: float) -> np.ndarray:
     return np.asarray(cv2.GaussianBlur(img.astype(np.float32), (0, 0), PSF_PX), dtype=np.float32)
 
 
-def _edge(diff: np.ndarray, *, half_edge: bool) -> float:
+def _edge(diff: np.ndarray, *, half_edge: bool | float) -> float:
     est = refine_tip(
         diff,
         (0, 0),
@@ -88,18 +88,7 @@ def test_a_partial_weight_lies_between_the_two_edges() -> None:
     diff = _tip(0.25, 2.0)
     area = _edge(diff, half_edge=False)
     half = _edge(diff, half_edge=True)
-    est = refine_tip(
-        diff,
-        (0, 0),
-        crude_uv=np.array([79.0, ROW]),
-        outward=np.array([1.0, 0.0]),
-        half_width_px=5,
-        inner_px=12,
-        noise_sigma=0.5,
-        half_edge=0.25,
-    )
-    assert est is not None
-    assert float(est.uv[0]) == pytest.approx(area + 0.25 * (half - area), abs=1e-9)
+    assert _edge(diff, half_edge=0.25) == pytest.approx(area + 0.25 * (half - area), abs=1e-9)
 
 
 def test_the_weight_ramps_from_the_threshold(monkeypatch: pytest.MonkeyPatch) -> None:
