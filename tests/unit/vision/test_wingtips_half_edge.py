@@ -16,12 +16,10 @@ import pytest
 from service.vision import wingtips
 from service.vision.wingtips import refine_tip
 
-SS = 16  # supersampling
-H, W = 60, 120
-ROW = 30.0  # the wing's centre line, pixels
-THICK_PX = 3.0
-CONTRAST = -60.0
-PSF_PX = 0.7
+# The same synthetic wing as the corner tests: supersampling, image size, centre line,
+# thickness, contrast and blur.
+from tests.unit.vision.test_wingtips_chord import CONTRAST, PSF_PX, ROW, SS, THICK_PX, H, W
+
 END_X = 80.3
 
 
