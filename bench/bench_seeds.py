@@ -3,12 +3,14 @@ and a chain change that helps on one seed often hurts on another (docs/core.md, 
 
     .venv/bin/python bench/bench_seeds.py [--work DIR] [--seeds 1,2,3,4] [--only approach]
         [--codec mp4v|h264|... [--bitrate-mbps X]] [--no-sun] [--heading aircraft|paper]
+        [--smooth]
 
 Each seed is rendered once into WORK/seed<N>/<scenario> (bench_tracking's renders, reused
 while the scenario definition and codec are unchanged; keep one WORK per codec), run through
 the whole chain, and scored as bench_tracking scores it. Printed per scenario: one row per
 seed and their mean: < 300 m range RMSE, 300-800 m mean |range error|, 300-800 m detection
 rate, valid rows, wild valid rows (> 20 % off) and the 2-sigma coverage (range / 3-D).
+--smooth scores the offline smoothed track (bench_tracking --smooth, `track --smooth`).
 """
 
 from __future__ import annotations
@@ -63,6 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bitrate-mbps", type=float, default=None, help="h264/h265 bit rate")
     ap.add_argument("--no-sun", action="store_true", help="as bench_tracking --no-sun")
     ap.add_argument("--heading", choices=("aircraft", "paper"), default="aircraft")
+    ap.add_argument("--smooth", action="store_true", help="as bench_tracking --smooth")
     args = ap.parse_args(argv)
     try:
         seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
@@ -80,13 +83,16 @@ def main(argv: list[str] | None = None) -> int:
             flags += ["--bitrate-mbps", str(args.bitrate_mbps)]
         if args.no_sun:
             flags.append("--no-sun")
+        if args.smooth:
+            flags.append("--smooth")
         run_args = bt.build_parser().parse_args(flags)
         work = Path(args.work) / f"seed{seed}"
         work.mkdir(parents=True, exist_ok=True)
         for name in names:
             table[name].append((seed, _cells(bt.run_scenario(name, run_args, work, video))))
     sun = "no sun" if args.no_sun else "the scenario's sun"
-    print(f"codec {args.codec}, heading model {args.heading}, {sun}, seeds {args.seeds}")
+    kind = "offline smoothed track (--smooth)" if args.smooth else "causal track"
+    print(f"codec {args.codec}, heading model {args.heading}, {sun}, seeds {args.seeds}, {kind}")
     for name in names:
         print(f"\n{name}\n{HEADER}")
         rows = table[name]

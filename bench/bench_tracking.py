@@ -15,6 +15,10 @@ not react to the new filter, so the final figures must come from a full run.
 
 --codec / --bitrate-mbps: the renders' video codec (`runway-tracker simulate --codec`,
 default mp4v); another codec or rate re-renders, so keep one WORK per codec.
+
+--smooth scores what `track --smooth` writes (offline only): each track's RTS-smoothed
+positions and their reported covariance (service.tracking.filter.smooth_outputs); validity
+stays the causal monitor's. The live station is causal: its figures are the ones without it.
 """
 
 from __future__ import annotations
@@ -51,7 +55,7 @@ from service.sim.render import Renderer  # noqa: E402
 from service.sim.scenario import Scenario, make_scenario  # noqa: E402
 from service.sim.site import build_camera, build_station  # noqa: E402
 from service.tracking import integrity  # noqa: E402
-from service.tracking.filter import ApproachFilter  # noqa: E402
+from service.tracking.filter import ApproachFilter, smooth_outputs  # noqa: E402
 from service.tracking.heading import yaw_from_fin  # noqa: E402
 from service.tracking.output import (  # noqa: E402
     CameraFix,
@@ -430,6 +434,10 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     ap.add_argument("--codec", choices=CODECS, default="mp4v", help="video codec of the renders")
     ap.add_argument("--bitrate-mbps", type=float, default=None, help="h264/h265 bit rate")
+    ap.add_argument(
+        "--smooth", action="store_true",
+        help="chain: score the offline RTS-smoothed track (`track --smooth`), not the causal one",
+    )  # fmt: skip
     return ap
 
 
@@ -455,6 +463,9 @@ def run_scenario(name: str, args: argparse.Namespace, work: Path, video: VideoSp
             stage = CvTracker() if args.stage == "cv" else filt
             sun = None if args.no_sun else _sun_cam(sc)
             outs = _chain(run, stage, icfg, args.heading, sun)
+            if args.smooth and isinstance(stage, ApproachFilter):
+                states = [track for _, track in outs]
+                outs = list(zip(smooth_outputs(outs, stage), states, strict=True))
         _write_csv(run / "track_filter.csv", outs)
         truth = _truth_csv(run)
     fps = len(outs) / max(time.perf_counter() - t0, 1e-9)
@@ -478,7 +489,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.image_yaw:
         crab_txt += ", image yaw from the fin (ideal background)"
     head_txt = f", heading model {args.heading}" if args.vision == "chain" else ""
-    print(f"vision: {args.vision}{tip}{crab_txt}{head_txt}, stage {args.stage}")
+    smooth_txt = ", offline smoothed track (--smooth)" if args.smooth else ""
+    print(f"vision: {args.vision}{tip}{crab_txt}{head_txt}, stage {args.stage}{smooth_txt}")
     print(report(runs, args.vision))
     return 0
 

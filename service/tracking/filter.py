@@ -549,11 +549,21 @@ def rts_smooth(
 def smooth_outputs(
     items: Sequence[tuple[TrackOutput, TrackState | None]], filt: ApproachFilter
 ) -> list[TrackOutput]:
-    """Offline (`track --smooth`): each output with its track's RTS-smoothed position,
-    velocity and covariances. items: (output, the filter's state after that frame) in time
-    order; outputs without a FilterTrack are returned unchanged. Segments are the runs of
-    consecutive frames of one track (same started_t_s); validity stays what the causal
-    monitor decided."""
+    """Offline (`track --smooth`): each output with its track's RTS-smoothed position and
+    velocity. items: (output, the filter's state after that frame) in time order; outputs
+    without a FilterTrack are returned unchanged. Segments are the runs of consecutive
+    frames of one track (same started_t_s); validity, the protection level and the reported
+    covariances stay what the causal monitor decided.
+
+    The reported covariance is not the smoother's own: that left out the monitor's floors
+    for the errors that do not average out over frames (service.tracking.integrity), and
+    its 2-sigma held the truth in 0.36 (range) / 0.17 (3-D) of the valid frames of the mp4v
+    approaches (seeds 1-4). The smoother's plus those floors under-covered in 3-D on H.264
+    (0.82-0.91: a bearing bias does not smooth out) and in range on the departure (0.73,
+    where the constant-velocity smoother is worse than the filter); the causal covariance
+    covers at least 0.90 / 0.94 in every run, more than needed where smoothing helps
+    (1.00): conservative, as an uncertainty must be (docs/core.md, session 11).
+    """
     out = [o for o, _ in items]
     i, n = 0, len(items)
     while i < n:
@@ -573,9 +583,6 @@ def smooth_outputs(
             o = out[i + k]
             if o.pos_cam_m is None:
                 continue
-            out[i + k] = replace(
-                o, pos_cam_m=sp.x[:3].copy(), vel_cam_mps=sp.x[3:].copy(),
-                cov_cam_m2=sp.p[:3, :3].copy(), cov_vel_cam_m2ps2=sp.p[3:, 3:].copy(),
-            )  # fmt: skip
+            out[i + k] = replace(o, pos_cam_m=sp.x[:3].copy(), vel_cam_mps=sp.x[3:].copy())
         i = j
     return out

@@ -16,6 +16,7 @@ from service.tracking.filter import (
     rts_smooth,
     smooth_outputs,
 )
+from service.tracking.integrity import reported_cov
 from service.tracking.output import CameraFix, TrackOutput, TrackStatus
 from service.tracking.tracker import TrackState
 
@@ -229,3 +230,36 @@ def test_smooth_outputs_replaces_positions_per_track_segment() -> None:
     assert float(np.mean(e_s)) < float(np.mean(e_f))
     none_rows = [i for i, (_, s) in enumerate(items) if s is None]
     assert all(sm[i] is items[i][0] for i in none_rows)
+
+
+def test_smooth_outputs_keeps_the_causal_monitors_uncertainty() -> None:
+    """Only the position and velocity are smoothed: the reported covariances (the filter's
+    plus the monitor's floors for errors that do not average out) stay the causal ones. The
+    smoother's own covariance covered the truth in a third of the frames (docs/core.md,
+    session 11)."""
+    filt = ApproachFilter(heading=False)
+    seq = fixes(200, r0_m=900.0, seed=9)
+    items: list[tuple[TrackOutput, TrackState | None]] = []
+    track: TrackState | None = None
+    for i, (t, _, f) in enumerate(seq):
+        track = filt.advance(track, f, t)
+        assert track is not None
+        pos = track.x[:3].copy()
+        cov = reported_cov(pos, track.p[:3, :3], bearing_floor_rad=1e-4, range_floor_frac=0.005)
+        out = TrackOutput(i, t, True, track.status, pos_cam_m=pos, vel_cam_mps=track.x[3:].copy(),
+                          cov_cam_m2=cov, cov_vel_cam_m2ps2=track.p[3:, 3:].copy(),
+                          protection_level_m=12.5)  # fmt: skip
+        items.append((out, track))
+    states = [s for _, s in items if isinstance(s, FilterTrack)]
+    sm_states = rts_smooth(states, filt.q_along_m2ps3, filt.q_cross_m2ps3)
+    sm = smooth_outputs(items, filt)
+    moved = 0
+    for k, (o, _) in enumerate(items):
+        np.testing.assert_array_equal(sm[k].pos_cam_m, sm_states[k].x[:3])
+        np.testing.assert_array_equal(sm[k].vel_cam_mps, sm_states[k].x[3:])
+        assert sm[k].cov_cam_m2 is o.cov_cam_m2 and sm[k].cov_vel_cam_m2ps2 is o.cov_vel_cam_m2ps2
+        assert sm[k].protection_level_m == o.protection_level_m and sm[k].valid == o.valid
+        new_pos, old_pos = sm[k].pos_cam_m, o.pos_cam_m
+        assert new_pos is not None and old_pos is not None
+        moved += not np.array_equal(new_pos, old_pos)
+    assert moved > 150
