@@ -18,8 +18,10 @@ CSV row per decoded frame. Columns:
 --station with --sun-az-el or --start-utc gives the span model the sun's direction (the tip
 chord's sunlit near tip; service.commands.track_sun).
 
---smooth (offline only) writes each track's RTS-smoothed positions instead of the causal
-filter's; the valid column stays the causal integrity monitor's decision.
+--smooth (offline only) writes each track's RTS-smoothed positions and velocities instead
+of the causal filter's; the valid column, the protection level and the sigma columns stay
+the causal integrity monitor's (service.tracking.filter.smooth_outputs: conservative, the
+smoother's own covariance is not honest; docs/core.md, session 11).
 
 Frames are decoded a few frames ahead in a thread (service.adapters.sources.ReadAheadSource),
 in order, and converted to grey there (the chain's own service.vision.background.to_gray,
@@ -161,7 +163,7 @@ def register(subparsers: Any) -> None:
         "--smooth",
         action="store_true",
         help="offline only: replace each track's positions by a fixed-interval (RTS) smoother "
-        "over the whole run (validity stays the causal monitor's)",
+        "over the whole run (validity and the sigma columns stay the causal monitor's)",
     )
     p.add_argument(
         "--search-every",

@@ -561,8 +561,9 @@ def smooth_outputs(
     approaches (seeds 1-4). The smoother's plus those floors under-covered in 3-D on H.264
     (0.82-0.91: a bearing bias does not smooth out) and in range on the departure (0.73,
     where the constant-velocity smoother is worse than the filter); the causal covariance
-    covers at least 0.90 / 0.94 in every run, more than needed where smoothing helps
-    (1.00): conservative, as an uncertainty must be (docs/core.md, session 11).
+    covers 0.897 / 0.937 there (the lowest of the 18 runs of seeds 1-4 and the six
+    scenarios, mp4v and H.264) and 0.97-1.00 elsewhere, more than needed where smoothing
+    helps: conservative, as an uncertainty should err (docs/core.md, session 11).
     """
     out = [o for o, _ in items]
     i, n = 0, len(items)
