@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import datetime as dt
 import logging
+import threading
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
@@ -145,9 +146,12 @@ def open_station(settings: Settings, setup: CameraSetup | None = None) -> Iterat
     chain = station_chain(
         setup.wingspan_m, setup.station, settings.chain.fin_arm_m, settings.chain.tip_chord_m
     )
-    # The chain's compiled kernels load here, before the camera runs (~0.5-0.8 s once per
-    # process), not on the first live frame.
-    kernels.load()
+    # The chain's compiled kernels load in a thread of their own (~0.5-0.8 s once per
+    # process; the first run on a machine compiles them, 20-30 s here): until they are in
+    # place the chain runs on its OpenCV path, which gives the same values, so the station
+    # serves from its first frame (as `track` does).
+    kernels.defer()
+    threading.Thread(target=kernels.load, name="kernels", daemon=True).start()
     with ExitStack() as stack:
         rs = settings.recorder
         recorder = None
