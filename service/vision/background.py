@@ -14,6 +14,7 @@ approach hardly moves in the image. Two measures keep the aircraft out of it:
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass, replace
 
@@ -39,9 +40,24 @@ CURVE_SMOOTH_PX = 9
 # sigma = MAD / 0.6745 for Gaussian noise.
 MAD_TO_SIGMA = 1.4826
 _DILATE_3X3 = np.ones((3, 3), np.uint8)
+
 # Pixels around a window within which its edge map equals the whole frame's: one for the 3x3
 # Sobel, one for the 3x3 maximum (edge_in).
 EDGE_MARGIN_PX = 2
+
+
+def _simd_sort() -> bool:
+    """Whether numpy sorts float32 with its x86 SIMD kernels (AVX2 or AVX-512)."""
+    try:
+        umath = importlib.import_module("numpy._core._multiarray_umath")
+    except ImportError:  # another numpy layout: take its sort to be the plain one
+        return False
+    features = getattr(umath, "__cpu_features__", {})
+    return bool(features.get("AVX2") or features.get("AVX512_SKX"))
+
+
+# robust_noise_sigma's medians come from numpy's sort when it is vectorised.
+SIMD_SORT = _simd_sort()
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,9 +155,11 @@ def robust_noise_sigma(diff: F32Array, step: int = 4) -> float:
     sample = diff[::step, ::step]
     if sample.size < 16:
         sample = diff
-    # The same medians in linear time when the kernels are loaded (np.sort is ~25 ns a
-    # sample on a machine without numpy's SIMD sort).
-    median = median_f32 if kernels.enabled() and sample.dtype == np.float32 else median_by_sort
+    # np.median's values either way: numpy's SIMD sort (x86-64 with AVX2) is the faster here
+    # (the estimate of a 720p frame 0.27 against 0.67 ms with the radix select, AMD EPYC),
+    # the kernels' linear-time select where numpy sorts without SIMD (~25 ns a sample).
+    radix = not SIMD_SORT and kernels.enabled() and sample.dtype == np.float32
+    median = median_f32 if radix else median_by_sort
     med = median(sample)
     dev = np.abs(sample - med)
     sigma = max(float(MAD_TO_SIGMA * median(dev)), 0.25)

@@ -5,10 +5,11 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from service.vision import background, kernels
 from service.vision.background import median_by_sort, robust_noise_sigma
 
 
@@ -44,3 +45,27 @@ def test_robust_noise_sigma_follows_the_noise(sigma: float) -> None:
     diff = rng.normal(0.3, sigma, (360, 640)).astype(np.float32)
     diff[100:110, 200:400] = 80.0  # an aircraft-sized outlier patch does not count
     assert robust_noise_sigma(diff) == pytest.approx(sigma, rel=0.05)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    shape=st.tuples(st.integers(1, 120), st.integers(1, 160)),
+    seed=st.integers(0, 2**32 - 1),
+    zeros=st.sampled_from([0.0, 0.4, 0.9]),
+    step=st.integers(1, 4),
+)
+def test_robust_noise_sigma_the_same_from_either_median(
+    shape: tuple[int, int], seed: int, zeros: float, step: int
+) -> None:
+    # numpy's sort (SIMD_SORT) and the kernels' radix select give the same medians, so the
+    # same estimate, on difference-like samples (exact zeros, quarter-level steps).
+    rng = np.random.default_rng(seed)
+    diff = (np.round(rng.normal(0.0, 2.0, shape) * 4.0) / 4.0).astype(np.float32)
+    diff[rng.random(shape) < zeros] = 0.0
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(background, "SIMD_SORT", True)
+        by_sort = robust_noise_sigma(diff, step)
+        mp.setattr(background, "SIMD_SORT", False)
+        assert kernels.enabled()
+        by_select = robust_noise_sigma(diff, step)
+    assert by_sort == by_select
