@@ -81,7 +81,7 @@ from service.vision.foreground import (
 )
 from service.vision.line_tips import fuselage_centre, measure_line_tips
 from service.vision.sky_objects import init_background_objects
-from service.vision.small_stats import line_fit
+from service.vision.small_stats import line_fit, median_small
 from service.vision.target import (
     Candidate,
     Expectation,
@@ -1235,7 +1235,7 @@ def _range_floor_frac(
     if len(residuals) >= cfg.consistency_min_fixes:
         # The track off the median of its own recent fixes (it lags a change of their bias,
         # or a heading factor moved it): by that much at least one of the two is wrong.
-        med = float(np.median([v for _, v in residuals]))
+        med = median_small(np.asarray([v for _, v in residuals], dtype=np.float64))
         if math.isfinite(med):
             med = min(abs(med), MAX_REL_ERROR)
             floor2 = max(floor2, (cfg.residual_median_k * med) ** 2 - var_f)
@@ -1315,8 +1315,8 @@ def _fix_array(
 
 def _robust_sd(x: npt.NDArray[np.float64]) -> float | None:
     """1.4826 MAD of x (n,), None if not finite."""
-    med = float(np.median(x))
-    s = 1.4826 * float(np.median(np.abs(x - med)))
+    med = median_small(x)
+    s = 1.4826 * median_small(np.abs(x - med))
     return s if math.isfinite(s) else None
 
 
@@ -1389,8 +1389,8 @@ def _consistent(residuals: tuple[tuple[float, float], ...], cfg: ChainConfig) ->
     if len(residuals) < min(cfg.consistency_fixes // 2, cfg.consistency_min_fixes):
         return False
     r = np.asarray([v for _, v in residuals])
-    med = float(np.median(r))
-    mad = 1.4826 * float(np.median(np.abs(r - med)))
+    med = median_small(r)
+    mad = 1.4826 * median_small(np.abs(r - med))
     return mad < cfg.max_range_scatter and abs(med) < cfg.max_range_scatter
 
 

@@ -40,7 +40,6 @@ CURVE_SMOOTH_PX = 9
 # sigma = MAD / 0.6745 for Gaussian noise.
 MAD_TO_SIGMA = 1.4826
 _DILATE_3X3 = np.ones((3, 3), np.uint8)
-
 # Pixels around a window within which its edge map equals the whole frame's: one for the 3x3
 # Sobel, one for the 3x3 maximum (edge_in).
 EDGE_MARGIN_PX = 2

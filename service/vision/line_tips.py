@@ -62,6 +62,7 @@ import numpy.typing as npt
 from service.tracking.output import WingspanMeasurement
 from service.vision.background import F32Array
 from service.vision.sampling import sample_grid
+from service.vision.small_stats import median_small
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -111,7 +112,7 @@ def _edge(so: FloatArray, po: FloatArray, e: float, s_min: float) -> tuple[float
         plat = (so < e - TAIL_INNER_PX) & (so >= max(e - TAIL_INNER_PX - PLATEAU_PX, s_min))
         if int(tail.sum()) < 2 or int(plat.sum()) < 2:
             return None
-        plateau = float(np.median(po[plat]))
+        plateau = median_small(po[plat])
         if not plateau > 0:
             return None
         first = float(so[tail][0]) - 0.5 * STEP_PX
@@ -149,7 +150,7 @@ def _side(
     outer_wing = (so > fuselage) & (so < 0.45 * span_px)
     if not np.any(outer_wing):
         return None
-    plateau = float(np.median(po[outer_wing]))
+    plateau = median_small(po[outer_wing])
     if not plateau > 0:
         return None
     smooth = np.convolve(po, np.ones(3) / 3.0, mode="same")

@@ -19,10 +19,19 @@ def median_small(values: FloatArray) -> float:
     """np.median of a short 1-D array, bit for bit (NaN when it holds a NaN or is empty)."""
     v = sorted(values.tolist())
     n = len(v)
-    if n == 0 or math.isnan(math.fsum(v)):
+    if n == 0 or _has_nan(v):
         return math.nan
     k = n // 2
     return float(v[k]) if n % 2 else (v[k - 1] + v[k]) / 2.0
+
+
+def _has_nan(v: list[float]) -> bool:
+    """Whether the floats v hold a NaN (fsum is NaN then; it refuses +inf with -inf, where
+    the middle values, like numpy's, may still be NaN-free or their mean NaN)."""
+    try:
+        return math.isnan(math.fsum(v))
+    except ValueError:  # -inf + inf
+        return any(math.isnan(x) for x in v)
 
 
 def line_fit(x: FloatArray, y: FloatArray) -> tuple[float, float]:

@@ -17,6 +17,7 @@ import numpy.typing as npt
 from service.vision import kernels
 from service.vision.foreground import ForegroundMask
 from service.vision.sampling import sample_grid
+from service.vision.small_stats import median_small
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -419,5 +420,5 @@ def fuselage_peak(
         return FuselagePeak(0.0, 0.0)
     noise = noise_sigma * math.sqrt(len(t) * 0.5) * math.sqrt(0.5 / max(k * 0.5, 0.5))
     i = int(np.argmax(prof[middle]))
-    ratio = float(prof[middle][i] / (float(np.median(prof[wing])) + 2.0 * noise))
+    ratio = float(prof[middle][i] / (median_small(prof[wing]) + 2.0 * noise))
     return FuselagePeak(ratio, float(x[middle][i]))

@@ -24,6 +24,19 @@ def test_median_small_of_nothing_or_nan_is_nan() -> None:
 
 
 @given(
+    arrays(
+        np.float64,
+        st.integers(1, 40),
+        elements=st.one_of(finite, st.sampled_from([math.inf, -math.inf, math.nan])),
+    )
+)
+def test_median_small_is_numpys_median_with_infinities_and_nan(a: np.ndarray) -> None:
+    # The chain's scatter tests take it on any residuals: +inf and -inf together too.
+    got, ref = median_small(a), float(np.median(a))
+    assert got == ref or (math.isnan(got) and math.isnan(ref))
+
+
+@given(
     arrays(np.float64, st.integers(2, 30), elements=st.floats(-100, 100)),
     st.floats(-5, 5),
     st.floats(-50, 50),
