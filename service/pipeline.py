@@ -22,6 +22,7 @@ tracking hardly grows with the image size (bench/bench_core.py prints it).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -1224,7 +1225,7 @@ def _range_floor_frac(
     var_f = max(float(u @ track.p[:3, :3] @ u), 0.0) / range_m**2
     if not math.isfinite(var_f):
         var_f = 0.0
-    scatter = fix_scatter_frac(fixes, cfg.consistency_min_fixes)
+    scatter = _fix_scatter_frac_of(fixes, cfg.consistency_min_fixes)
     if scatter is None:
         bound_px = cfg.line_span_floor_px if line else cfg.span_floor_px
         floor2 = (bound_px / span_px) ** 2
@@ -1300,6 +1301,13 @@ def fix_bearing_scatter_rad(
     return math.sqrt(0.5 * (sh * sh + sv * sv))
 
 
+# The two scatters of the chain's own recent fixes (a tuple of float tuples, hashable), kept
+# for the last few: 44 % of the seed-1 approach's frames add no fix and keep the last ones
+# (pure functions of their arguments: the same values, ~0.1 ms a frame each the less).
+_fix_scatter_frac_of = functools.lru_cache(maxsize=2)(fix_scatter_frac)
+_fix_bearing_scatter_of = functools.lru_cache(maxsize=2)(fix_bearing_scatter_rad)
+
+
 def _fix_array(
     fixes: tuple[tuple[float, float, float, float], ...], min_fixes: int
 ) -> npt.NDArray[np.float64] | None:
@@ -1340,7 +1348,7 @@ def _bearing_floor_rad(
     bound = max(cfg.bearing_floor_px, 0.0) / state.cam.fx
     if track is None or not track.x[2] > 1.0:
         return bound
-    scatter = fix_bearing_scatter_rad(fixes, cfg.consistency_min_fixes)
+    scatter = _fix_bearing_scatter_of(fixes, cfg.consistency_min_fixes)
     if scatter is None:
         return bound
     pos = track.x[:3]
