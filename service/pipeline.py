@@ -934,7 +934,7 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     """Advance the chain by one frame. Returns the new state and this frame's output."""
     cfg = state.cfg
     t_s = float(frame.t_capture_s)
-    guard, frozen = check_frame(state.guard, frame.image)
+    guard, frozen = check_frame(state.guard, frame.image, frame.signature)
     if frozen:
         # The camera repeats its last image: nothing new was seen. Invalid at once, and the
         # chain (background, track) is left as it was.

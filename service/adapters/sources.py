@@ -356,7 +356,10 @@ class ReadAheadSource:
 
     convert: applied to each image in the thread (for example the chain's own BGR -> grey
     conversion, which then leaves the caller's thread: each frame's image is a pure function
-    of the decoded one, so what comes out never depends on timing).
+    of the decoded one, so what comes out never depends on timing). sign: the frozen-frame
+    guard's signature of each (converted) image, taken in the thread too, while the image is
+    still in the cache (Frame.signature; ~0.05 ms a 720p frame there, ~0.2 ms in the chain's
+    thread later).
 
     Frames come out exactly as the wrapped source gives them (their images converted), in
     order; its end (None) and
@@ -372,9 +375,11 @@ class ReadAheadSource:
         src: _FiniteSource,
         depth: int = READ_AHEAD_FRAMES,
         convert: Callable[[U8Image], U8Image] | None = None,
+        sign: Callable[[U8Image], bytes] | None = None,
     ) -> None:
         self._src = src
         self._convert = convert
+        self._sign = sign
         self._queue: queue.Queue[Frame | BaseException | None] = queue.Queue(max(1, depth))
         self._stop = threading.Event()
         self._finished = False
@@ -402,12 +407,18 @@ class ReadAheadSource:
         try:
             while not self._stop.is_set():
                 item = self._src.read()
-                if item is not None and self._convert is not None:
-                    item = Frame(self._convert(item.image), item.t_capture_s, item.seq)
+                if item is not None and (self._convert is not None or self._sign is not None):
+                    item = self._prepared(item)
                 if not self._put(item) or item is None:
                     return
         except BaseException as exc:  # handed to the consumer, raised there
             self._put(exc)
+
+    def _prepared(self, frame: Frame) -> Frame:
+        """The frame with its image converted and signed (convert, sign), in the thread."""
+        image = frame.image if self._convert is None else self._convert(frame.image)
+        signature = None if self._sign is None else self._sign(image)
+        return Frame(image, frame.t_capture_s, frame.seq, signature)
 
     def _put(self, item: Frame | BaseException | None) -> bool:
         while not self._stop.is_set():

@@ -24,7 +24,9 @@ filter's; the valid column stays the causal integrity monitor's decision.
 Frames are decoded a few frames ahead in a thread (service.adapters.sources.ReadAheadSource),
 in order, and converted to grey there (the chain's own service.vision.background.to_gray,
 bit for bit what the chain would compute; the chain reads grey only, and its frozen-frame
-guard then compares grey images: a repeated colour image is a repeated grey one). The chain
+guard then compares grey images: a repeated colour image is a repeated grey one); the
+guard's signature of each grey image is taken there too (Frame.signature, the bytes the
+chain would take, while the image is still in the cache). The chain
 itself runs in the main thread, its freed frame-sized arrays kept for reuse
 (retain_freed_memory), with OpenCV's own worker threads off (CV_THREADS): its OpenCV calls
 work on one 720p frame or less, where handing rows to a second worker costs more than it
@@ -63,6 +65,7 @@ from service.commands.track_sun import VideoSun, add_sun_options, parse_sun, sun
 from service.errors import InputError
 from service.pipeline import ChainConfig, initial_state, step
 from service.tracking.filter import ApproachFilter, smooth_outputs
+from service.tracking.integrity import frame_signature
 from service.tracking.output import TrackOutput
 from service.tracking.tracker import TrackState
 from service.vision import kernels
@@ -307,8 +310,12 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(
                 f"camera file {args.camera} is for {w}x{h} images but the video is {vw}x{vh}"
             )
-        # Decode the next frames while the chain works on this one (two cores).
-        with _open_out(out_path) as fh, ReadAheadSource(src, convert=to_gray) as ahead:
+        # Decode the next frames while the chain works on this one (two cores), and take
+        # their grey images and the frame guard's signatures there, as the chain would.
+        with (
+            _open_out(out_path) as fh,
+            ReadAheadSource(src, convert=to_gray, sign=frame_signature) as ahead,
+        ):
             stats = _track(
                 ahead, cam, cfg, fh, show=not args.no_progress, smooth=args.smooth, sun=sun,
             )  # fmt: skip

@@ -291,9 +291,12 @@ def frame_signature(image: npt.NDArray[np.uint8]) -> bytes:
     return head + np.asarray(sub).tobytes()
 
 
-def check_frame(guard: FrameGuard, image: npt.NDArray[np.uint8]) -> tuple[FrameGuard, bool]:
-    """(new guard, frozen?) for the next image. Pure: the guard is replaced, not changed."""
-    sig = frame_signature(image)
+def check_frame(
+    guard: FrameGuard, image: npt.NDArray[np.uint8], signature: bytes | None = None
+) -> tuple[FrameGuard, bool]:
+    """(new guard, frozen?) for the next image. Pure: the guard is replaced, not changed.
+    signature: frame_signature(image) when the caller has it (Frame.signature)."""
+    sig = frame_signature(image) if signature is None else signature
     if guard.signature is not None and sig == guard.signature:
         return FrameGuard(sig, guard.repeats + 1), True
     return FrameGuard(sig, 0), False

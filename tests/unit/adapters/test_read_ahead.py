@@ -11,6 +11,7 @@ import pytest
 from service.adapters.sources import ReadAheadSource, VideoFileSource
 from service.errors import InputError
 from service.frame import Frame
+from service.tracking.integrity import frame_signature
 from service.vision.background import to_gray
 
 W, H, FPS, N = 96, 64, 25.0, 40
@@ -129,3 +130,20 @@ def test_convert_runs_in_the_thread_and_gives_the_converted_frames(tmp_path: Pat
         # Bit for bit the chain's own conversion of the colour frame (and of any crop of it).
         assert np.array_equal(a.image, to_gray(b.image))
         assert np.array_equal(a.image[5:40, 7:61], to_gray(b.image[5:40, 7:61]))
+
+
+def test_sign_gives_each_frame_the_guards_signature_of_its_converted_image(
+    tmp_path: Path,
+) -> None:
+    p = _write(tmp_path / "v.mp4", "mp4v")
+    with VideoFileSource(p) as src, ReadAheadSource(src, 2, convert=to_gray) as ahead:
+        unsigned = _drain(ahead)
+    with (
+        VideoFileSource(p) as src,
+        ReadAheadSource(src, 2, convert=to_gray, sign=frame_signature) as ahead,
+    ):
+        signed = _drain(ahead)
+    assert all(f.signature is None for f in unsigned)
+    for a, b in zip(signed, unsigned, strict=True):
+        assert np.array_equal(a.image, b.image)
+        assert a.signature == frame_signature(b.image)

@@ -52,3 +52,16 @@ def test_another_size_is_not_frozen() -> None:
     assert not frozen
     _, frozen = check_frame(g, np.zeros((30, 40, 3), np.uint8))
     assert not frozen
+
+
+def test_a_signature_taken_ahead_decides_as_the_image_itself() -> None:
+    img = _image((90, 120))
+    changed = img.copy()
+    changed[33, 66] ^= 1
+    guard = FrameGuard()
+    for image in (img, img.copy(), changed, changed.copy()):
+        ahead, frozen_ahead = check_frame(guard, image, frame_signature(image))
+        here, frozen_here = check_frame(guard, image)
+        assert (ahead, frozen_ahead) == (here, frozen_here)
+        guard = here
+    assert guard.repeats == 1
