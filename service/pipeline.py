@@ -22,6 +22,7 @@ tracking hardly grows with the image size (bench/bench_core.py prints it).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -81,7 +82,7 @@ from service.vision.foreground import (
 )
 from service.vision.line_tips import fuselage_centre, measure_line_tips
 from service.vision.sky_objects import init_background_objects
-from service.vision.small_stats import line_fit
+from service.vision.small_stats import line_fit, median_small
 from service.vision.target import (
     Candidate,
     Expectation,
@@ -933,7 +934,7 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     """Advance the chain by one frame. Returns the new state and this frame's output."""
     cfg = state.cfg
     t_s = float(frame.t_capture_s)
-    guard, frozen = check_frame(state.guard, frame.image)
+    guard, frozen = check_frame(state.guard, frame.image, frame.signature)
     if frozen:
         # The camera repeats its last image: nothing new was seen. Invalid at once, and the
         # chain (background, track) is left as it was.
@@ -1224,7 +1225,7 @@ def _range_floor_frac(
     var_f = max(float(u @ track.p[:3, :3] @ u), 0.0) / range_m**2
     if not math.isfinite(var_f):
         var_f = 0.0
-    scatter = fix_scatter_frac(fixes, cfg.consistency_min_fixes)
+    scatter = _fix_scatter_frac_of(fixes, cfg.consistency_min_fixes)
     if scatter is None:
         bound_px = cfg.line_span_floor_px if line else cfg.span_floor_px
         floor2 = (bound_px / span_px) ** 2
@@ -1235,7 +1236,7 @@ def _range_floor_frac(
     if len(residuals) >= cfg.consistency_min_fixes:
         # The track off the median of its own recent fixes (it lags a change of their bias,
         # or a heading factor moved it): by that much at least one of the two is wrong.
-        med = float(np.median([v for _, v in residuals]))
+        med = median_small(np.asarray([v for _, v in residuals], dtype=np.float64))
         if math.isfinite(med):
             med = min(abs(med), MAX_REL_ERROR)
             floor2 = max(floor2, (cfg.residual_median_k * med) ** 2 - var_f)
@@ -1300,6 +1301,13 @@ def fix_bearing_scatter_rad(
     return math.sqrt(0.5 * (sh * sh + sv * sv))
 
 
+# The two scatters of the chain's own recent fixes (a tuple of float tuples, hashable), kept
+# for the last few: 44 % of the seed-1 approach's frames add no fix and keep the last ones
+# (pure functions of their arguments: the same values, ~0.1 ms a frame each the less).
+_fix_scatter_frac_of = functools.lru_cache(maxsize=2)(fix_scatter_frac)
+_fix_bearing_scatter_of = functools.lru_cache(maxsize=2)(fix_bearing_scatter_rad)
+
+
 def _fix_array(
     fixes: tuple[tuple[float, float, float, float], ...], min_fixes: int
 ) -> npt.NDArray[np.float64] | None:
@@ -1315,8 +1323,8 @@ def _fix_array(
 
 def _robust_sd(x: npt.NDArray[np.float64]) -> float | None:
     """1.4826 MAD of x (n,), None if not finite."""
-    med = float(np.median(x))
-    s = 1.4826 * float(np.median(np.abs(x - med)))
+    med = median_small(x)
+    s = 1.4826 * median_small(np.abs(x - med))
     return s if math.isfinite(s) else None
 
 
@@ -1340,7 +1348,7 @@ def _bearing_floor_rad(
     bound = max(cfg.bearing_floor_px, 0.0) / state.cam.fx
     if track is None or not track.x[2] > 1.0:
         return bound
-    scatter = fix_bearing_scatter_rad(fixes, cfg.consistency_min_fixes)
+    scatter = _fix_bearing_scatter_of(fixes, cfg.consistency_min_fixes)
     if scatter is None:
         return bound
     pos = track.x[:3]
@@ -1389,8 +1397,8 @@ def _consistent(residuals: tuple[tuple[float, float], ...], cfg: ChainConfig) ->
     if len(residuals) < min(cfg.consistency_fixes // 2, cfg.consistency_min_fixes):
         return False
     r = np.asarray([v for _, v in residuals])
-    med = float(np.median(r))
-    mad = 1.4826 * float(np.median(np.abs(r - med)))
+    med = median_small(r)
+    mad = 1.4826 * median_small(np.abs(r - med))
     return mad < cfg.max_range_scatter and abs(med) < cfg.max_range_scatter
 
 
