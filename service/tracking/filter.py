@@ -69,7 +69,9 @@ class FilterTrack(TrackState):
     1-sigma, None = not measured; crab_applied_rad: the crab last applied to a fix (0 =
     none); geo_from_track: whether the velocity-implied yaw geo_yaw_rad came
     from the track's velocity (else the line of sight was assumed), since
-    from_track_since_s.
+    from_track_since_s; rescaled_by: the factor this update re-scaled the state by before
+    taking its fix (the applied crab moved, `_rescale`; 1 otherwise), which the offline
+    smoother applies to the earlier states too (at_final_scale).
     """
 
     streak: int = 0
@@ -88,6 +90,7 @@ class FilterTrack(TrackState):
     geo_from_track: bool = False
     geo_yaw_rad: float | None = None
     from_track_since_s: float | None = None
+    rescaled_by: float = 1.0
 
 
 # The track's velocity defines the wing's direction once it is this fast and this certain.
@@ -466,7 +469,7 @@ class ApproachFilter:
             x_new, 0.5 * (p_new + p_new.T), t_s, status, hits, 0, t_s, 0,
             streak=streak, started_t_s=ft.started_t_s, last_fix_pos_m=raw.pos_cam_m.copy(),
             nis_avg=nis_avg, lost_since_s=None, yaw_rel_los_rad=yaw, heading_factor=factor,
-            n_updates=ft.n_updates + 1, **extra,
+            n_updates=ft.n_updates + 1, rescaled_by=scale, **extra,
         )  # fmt: skip
 
     def _status_after_hit(self, ft: FilterTrack, streak: int) -> TrackStatus:
@@ -546,6 +549,25 @@ def rts_smooth(
     return [SmoothedPoint(s.t_s, xs[i], ps[i]) for i, s in enumerate(states)]
 
 
+def at_final_scale(states: Sequence[FilterTrack]) -> list[FilterTrack]:
+    """One track's states (time order) re-expressed at the scale of its last one.
+
+    When the applied crab moves, the filter re-scales its state (position and velocity) by
+    rescaled_by (`ApproachFilter._rescale`: every earlier fix had been scaled by the old
+    span factor), a step that its motion model does not hold. The smoother must not take it
+    for motion: each earlier state is scaled by the product of the rescales after it, as
+    the filter would have had them with the later crab (x by the product, P by its square).
+    On seed 1's crab 20 (within 300 m, smoothed): mp4v 0.379 -> 0.140 m, H.264 0.362 ->
+    0.193 m; its crab 10 0.845 -> 0.889 m and 0.780 -> 0.828 m (docs/core.md, session 11)."""
+    out = list(states)
+    scale = 1.0
+    for k in range(len(out) - 2, -1, -1):
+        scale *= out[k + 1].rescaled_by
+        if scale != 1.0:
+            out[k] = replace(out[k], x=out[k].x * scale, p=out[k].p * (scale * scale))
+    return out
+
+
 def smooth_outputs(
     items: Sequence[tuple[TrackOutput, TrackState | None]], filt: ApproachFilter
 ) -> list[TrackOutput]:
@@ -580,6 +602,7 @@ def smooth_outputs(
                 break
             seg.append(sj)
             j += 1
+        seg = at_final_scale(seg)
         for k, sp in enumerate(rts_smooth(seg, filt.q_along_m2ps3, filt.q_cross_m2ps3)):
             o = out[i + k]
             if o.pos_cam_m is None:

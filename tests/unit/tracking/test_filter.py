@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ import pytest
 from service.tracking.filter import (
     ApproachFilter,
     FilterTrack,
+    at_final_scale,
     measurement,
     measurement_jacobian,
     process_noise,
@@ -263,3 +265,34 @@ def test_smooth_outputs_keeps_the_causal_monitors_uncertainty() -> None:
         assert new_pos is not None and old_pos is not None
         moved += not np.array_equal(new_pos, old_pos)
     assert moved > 150
+
+
+def test_the_smoother_takes_a_rescale_of_the_track_as_scale_not_motion() -> None:
+    """When the applied crab moves, the filter re-scales its state (rescaled_by): the
+    smoother re-expresses the earlier states at the new scale instead of smoothing across
+    the step as if the aircraft had jumped."""
+    filt = ApproachFilter(heading=False)
+    seq = fixes(240, r0_m=700.0, seed=11)
+    states = [s for s in _run(filt, [(t, f) for t, _, f in seq]) if isinstance(s, FilterTrack)]
+    assert len(states) == len(seq)
+    m, scale = 150, 0.98  # at frame m the track is re-scaled by 0.98 (its range 2 % shorter)
+    stepped = states[:m] + [
+        replace(st, x=st.x * scale, p=st.p * scale**2, rescaled_by=scale if k == m else 1.0)
+        for k, st in enumerate(states[m:], start=m)
+    ]
+    fixed = at_final_scale(stepped)
+    for k in (0, 75, m - 1):
+        np.testing.assert_allclose(fixed[k].x, states[k].x * scale, rtol=1e-12)
+        np.testing.assert_allclose(fixed[k].p, states[k].p * scale**2, rtol=1e-12)
+    assert all(fixed[k] is stepped[k] for k in range(m, len(stepped)))
+    items = [(TrackOutput(k, st.t_s, True, st.status, pos_cam_m=st.x[:3].copy()), st)
+             for k, st in enumerate(stepped)]  # fmt: skip
+    sm = smooth_outputs(items, filt)
+    # Before the step the smoothed track holds the new scale: 2 % (10-14 m) off the old one.
+    truth = [p for _, p, _ in seq]
+    errs = []
+    for k in range(60, m):
+        pos = sm[k].pos_cam_m
+        assert pos is not None
+        errs.append(abs(float(np.linalg.norm(pos)) - scale * float(np.linalg.norm(truth[k]))))
+    assert float(np.mean(errs)) < 1.0
