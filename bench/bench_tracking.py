@@ -17,8 +17,8 @@ not react to the new filter, so the final figures must come from a full run.
 default mp4v); another codec or rate re-renders, so keep one WORK per codec.
 
 --smooth scores what `track --smooth` writes (offline only): each track's RTS-smoothed
-positions and their reported covariance (service.tracking.filter.smooth_outputs); validity
-stays the causal monitor's. The live station is causal: its figures are the ones without it.
+positions (service.tracking.filter.smooth_outputs); validity and the reported covariance
+stay the causal monitor's. The live station is causal: its figures are the ones without it.
 """
 
 from __future__ import annotations
