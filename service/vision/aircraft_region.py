@@ -27,9 +27,24 @@ AIRCRAFT_BODY_UP = 0.4
 AIRCRAFT_BODY_DOWN = 0.3
 AIRCRAFT_SKIRT_PX = 3.0
 # keep_region: a region pixel is the aircraft's when it differs from the background in the
-# aircraft's sign by more than KEEP_K_SIGMA noise and KEEP_MIN_DN grey levels; skirt, px.
+# aircraft's sign by more than KEEP_K_SIGMA noise and KEEP_MIN_DN grey levels, and by more
+# than KEEP_FRACTION of the 90th percentile of the region's pixels above that (the aircraft's
+# own contrast); skirt, px.
+# KEEP_FRACTION (session 12): without it a stale background latched onto the tips in front of
+# drifting cloud. A kept pixel holds its old value for as long as the aircraft covers it,
+# seconds at 300-800 m (the seed-3 approach: 7.5 s at one pixel under the fuselage, while the
+# cloud behind it darkened by 6 grey levels); when the wing moves off it, the stale level
+# differs from the sky in the aircraft's own sign by more than the 3 grey levels, so it is
+# kept again, and again, while it stays inside the region (3 px past the tip), and the tip
+# stage reads it as wing: left tip 2-8 px long for 10-20 frames at a time (seed 3, H.264
+# 8 Mbit/s: span sd 0.95 / 1.17 px at 300-500 / 500-800 m against 0.26-0.39 / 0.39-0.60 on
+# seeds 1, 2, 4). The aircraft itself differs by 25-50 grey levels at its wing tips there
+# (the region's 90th percentile 80-145), so 0.1 of it (8-15) keeps the aircraft and lets
+# such a residue heal. Measured (docs/core.md, session 12): 0.05 did not remove it, 0.15
+# took the mp4v seed-4 2-sigma range coverage to 0.89.
 KEEP_K_SIGMA = 3.0
 KEEP_MIN_DN = 3.0
+KEEP_FRACTION = 0.1
 KEEP_SKIRT_PX = 2
 
 
@@ -73,7 +88,9 @@ def keep_region(
     The selective update by the aircraft's shape: region ((h, w), the box's pixels the
     aircraft can cover) keeps the old value only where the frame differs from it in the
     aircraft's own sign (the sign of the summed difference over the region) by more than
-    KEEP_K_SIGMA noise (at least KEEP_MIN_DN grey levels), grown by KEEP_SKIRT_PX. The rest
+    KEEP_K_SIGMA noise (at least KEEP_MIN_DN grey levels) and by more than KEEP_FRACTION of
+    the aircraft's own contrast (the 90th percentile of the region's pixels above that
+    threshold), grown by KEEP_SKIRT_PX. The rest
     follows the frame like the sky around it, so what a fill leaves (cloud texture) does not
     build up next to the wing tips, and a ghost of the aircraft (the opposite sign) heals.
     new is not modified; its gradient is re-taken around the box.
@@ -83,6 +100,12 @@ def keep_region(
     d = gray[y0:y1, x0:x1].astype(np.float32) - old_box
     sign = 1.0 if float(d[region].sum()) >= 0 else -1.0
     thr = max(KEEP_K_SIGMA * old.noise_sigma, KEEP_MIN_DN)
+    signed = sign * d[region]
+    above = signed[signed > thr]
+    if KEEP_FRACTION > 0 and above.size:
+        # The aircraft's own contrast: a stale background level a few grey levels off in the
+        # aircraft's sign (cloud that drifted behind it) is not the aircraft (KEEP_FRACTION).
+        thr = max(thr, KEEP_FRACTION * float(np.percentile(above, 90)))
     k = 2 * KEEP_SKIRT_PX + 1
     body = cv2.dilate((sign * d > thr).astype(np.uint8), np.ones((k, k), np.uint8)) > 0
     keep = region & body

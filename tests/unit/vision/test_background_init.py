@@ -91,3 +91,23 @@ def test_keep_region_keeps_the_aircraft_and_heals_a_ghost() -> None:
     assert np.allclose(kept.mean[58:62, 60:140], 170.0)  # not absorbed
     assert np.allclose(kept.mean[60:64, 20:30], 160.0)  # the ghost blends towards the sky
     assert np.allclose(kept.mean[:20], new.mean[:20])  # outside the region: the plain update
+
+
+def test_keep_region_lets_a_stale_level_past_the_tip_heal() -> None:
+    # Session 12: cloud drifted behind the aircraft while it covered these pixels, so the old
+    # background there is 6 grey levels brighter than the sky now, the aircraft's own sign
+    # (a dark aircraft). The wing itself differs by 80. The stale level is above the 3 grey
+    # levels of noise, but far below the aircraft's contrast: it is blended like the sky.
+    h, w = 120, 200
+    old_mean = np.full((h, w), 170.0, np.float32)
+    old_mean[58:62, 18:21] = 176.0  # stale, 1-3 px past the left tip (u = 20.5), in the region
+    old = BackgroundModel(old_mean, 1.0, 0, None)
+    frame = np.full((h, w), 170, np.uint8)
+    frame[58:62, 21:180] = 90  # the (dark) wing now, tips at u = 20.5 and 179.5
+    new = update_background(old, frame, 0.5)
+    region = aircraft_region((0, 0, w, h), np.array([100.0, 60.0]), np.array([1.0, 0.0]), 159.0)
+    assert region[58:62, 18].all()  # the stale pixels lie inside the region
+    kept = keep_region(new, old, frame, (0, 0, w, h), region)
+    assert np.allclose(kept.mean[58:62, 24:177], 170.0)  # the wing is not absorbed
+    # u = 18 is beyond the wing's own skirt (KEEP_SKIRT_PX): it follows the update.
+    assert np.allclose(kept.mean[58:62, 18], 173.0)  # the stale level blends towards the sky
