@@ -40,7 +40,7 @@ AIRCRAFT_SKIRT_PX = 3.0
 # 8 Mbit/s: span sd 0.95 / 1.17 px at 300-500 / 500-800 m against 0.26-0.39 / 0.39-0.60 on
 # seeds 1, 2, 4). The aircraft itself differs by 25-50 grey levels at its wing tips there
 # (the region's 90th percentile 80-145), so 0.1 of it (8-15) keeps the aircraft and lets
-# such a residue heal. Measured (docs/core.md, session 12): 0.05 did not remove it, 0.15
+# such a residue heal. Measured (docs/core.md, session 12): 0.05 left most of it, 0.15
 # took the mp4v seed-4 2-sigma range coverage to 0.89.
 KEEP_K_SIGMA = 3.0
 KEEP_MIN_DN = 3.0
