@@ -100,14 +100,14 @@ def keep_region(
     d = gray[y0:y1, x0:x1].astype(np.float32) - old_box
     sign = 1.0 if float(d[region].sum()) >= 0 else -1.0
     thr = max(KEEP_K_SIGMA * old.noise_sigma, KEEP_MIN_DN)
-    signed = sign * d[region]
-    above = signed[signed > thr]
+    signed = sign * d
+    above = signed[region & (signed > thr)]
     if KEEP_FRACTION > 0 and above.size:
         # The aircraft's own contrast: a stale background level a few grey levels off in the
         # aircraft's sign (cloud that drifted behind it) is not the aircraft (KEEP_FRACTION).
         thr = max(thr, KEEP_FRACTION * float(np.percentile(above, 90)))
     k = 2 * KEEP_SKIRT_PX + 1
-    body = cv2.dilate((sign * d > thr).astype(np.uint8), np.ones((k, k), np.uint8)) > 0
+    body = cv2.dilate((signed > thr).astype(np.uint8), np.ones((k, k), np.uint8)) > 0
     keep = region & body
     mean = new.mean.copy()
     mean[y0:y1, x0:x1][keep] = old_box[keep]
