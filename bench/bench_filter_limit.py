@@ -112,7 +112,6 @@ def _floats(text: str, name: str, ap: argparse.ArgumentParser) -> list[float]:
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
         ap.error(f"{name} must be numbers separated by commas, got {text!r}")
-    raise AssertionError  # ap.error exits
 
 
 def main(argv: list[str] | None = None) -> int:
