@@ -134,6 +134,12 @@ def _evaluate(
         if reason == "ok" and track.status != TrackStatus.CONFIRMED:
             reason = f"status-{track.status}"
         row["reason"] = reason
+        if track.status == TrackStatus.CONFIRMED and truth.visible[i]:
+            # What the confirmed track says, valid or not (beyond ~1.1 km none is valid).
+            rng_m = float(np.linalg.norm(track.x[:3]))
+            row["c_dr_frac"] = (rng_m - float(truth.range_m[i])) / float(truth.range_m[i])
+            row["c_dz_m"] = float(track.x[2]) - float(truth.pos[i, 2])
+            row["c_pl_frac"] = rep.protection_level_m / float(truth.range_m[i])
         if reason == "ok" and truth.visible[i]:
             pos = np.asarray(track.x[:3], dtype=np.float64)
             cov = integrity.reported_cov(pos, track.p[:3, :3], icfg.bearing_floor_rad,
@@ -170,6 +176,21 @@ def _band_table(rows: list[dict[str, Any]]) -> str:
                 f"  {np.mean([r['in3'] for r in val]):8.2f}  {np.percentile(z, 95):12.2f}"
                 f"  {sum(r['wild'] for r in val):4d}"
             )
+    conf = [
+        "band m    confirmed  range err mean / RMS %   z RMSE m   median PL / range   "
+        "(the confirmed track, valid or not)"
+    ]
+    for lo, hi in BANDS_M:
+        cf = [r for r in rows if lo <= r["range"] < hi and "c_dr_frac" in r]
+        if cf:
+            dr = 100.0 * np.asarray([r["c_dr_frac"] for r in cf])
+            dz = np.asarray([r["c_dz_m"] for r in cf])
+            pl = np.median([r["c_pl_frac"] for r in cf])
+            rms_pct, z_rmse_m = np.sqrt(np.mean(dr**2)), np.sqrt(np.mean(dz**2))
+            conf.append(
+                f"{lo:5.0f}-{hi:<5.0f} {len(cf):7d}  {np.mean(dr):+10.2f} / {rms_pct:6.2f}"
+                f"  {z_rmse_m:11.1f}  {pl:14.3f}"
+            )
     six = [r for r in rows if r["visible"] and r["span"] >= 6.0]
     val = [r for r in rows if "z_r" in r]
     z = np.asarray([r["z_r"] for r in val]) if val else np.zeros(0)
@@ -187,7 +208,7 @@ def _band_table(rows: list[dict[str, Any]]) -> str:
         rmse = math.sqrt(float(np.mean(np.square(near))))
         cov.append(f"valid frames pooled: <300 m range RMSE {rmse:.3f} m, 300-800 m mean |dr| "
                    f"{100 * np.mean(mid):.3f} %")  # fmt: skip
-    return "\n".join(lines) + "\n\n" + "\n".join(cov)
+    return "\n".join(lines) + "\n\n" + "\n".join(cov) + "\n\n" + "\n".join(conf)
 
 
 def main(argv: list[str] | None = None) -> int:
