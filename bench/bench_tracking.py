@@ -270,8 +270,14 @@ def _score(name: str, outs: list[Any], truth: Truth, fps: float) -> Run:
     trk = np.full((n, 3), np.nan)
     det = np.zeros(n, bool)
     inside = inside3 = not_vis = wild = 0
+    far_dz: list[float] = []  # confirmed at 1.5-2.5 km, valid or not (none is valid there)
     for i in range(n):
         out = outs[i][0]
+        if (
+            out.status == TrackStatus.CONFIRMED and out.pos_cam_m is not None
+            and truth.visible[i] and 1500.0 <= truth.range_m[i] < 2500.0
+        ):  # fmt: skip
+            far_dz.append(float(out.pos_cam_m[2] - truth.pos[i, 2]))
         if not out.valid or out.pos_cam_m is None or out.cov_cam_m2 is None:
             continue
         if not truth.visible[i]:
@@ -291,9 +297,12 @@ def _score(name: str, outs: list[Any], truth: Truth, fps: float) -> Run:
     )  # fmt: skip
     six = truth.visible[:n] & (truth.span_px[:n] >= 6.0)
     nd = max(int(det.sum()), 1)
+    extra = {}
+    if far_dz:
+        extra["far_confirmed_z_rmse_m"] = math.sqrt(float(np.mean(np.square(far_dz))))
     return Run(name, all_bands(m), inside / nd, inside3 / nd,
                float(det[six].mean()) if six.any() else math.nan, not_vis, wild,
-               int(det.sum()) + not_vis, fps)  # fmt: skip
+               int(det.sum()) + not_vis, fps, extra)  # fmt: skip
 
 
 def _write_csv(path: Path, outs: list[Any]) -> None:
@@ -339,6 +348,8 @@ def report(runs: dict[str, Run], vision: str = "chain") -> str:
                                paper))  # fmt: skip
         v = _get(a, "1500-2500", "z_rmse_m")
         lines.append(_line("approach: 1.5-2.5 km z RMSE (m)", v, "<= 25", chk(v, 25.0), "297.11"))
+        v = a.extra.get("far_confirmed_z_rmse_m")
+        lines.append(_line("  the same, confirmed track, valid or not", v, "-", None, "297.11"))
     for deg, paper in ((0, "1.85"), (10, "4.37"), (20, "14.78")):
         r = runs.get(f"crab{deg}")
         v = _get(r, "<300", "range_rmse_m")

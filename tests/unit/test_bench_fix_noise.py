@@ -4,31 +4,19 @@ frames, and the tips' errors along the wing, on a run directory written here."""
 from __future__ import annotations
 
 import csv
-import importlib.util
-import sys
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.unit.bench_module import load_bench
+
 FB_PX_M = 30000.0  # focal length (px) x wingspan (m): span_px = FB / range
 
 
-def _bench(name: str) -> ModuleType:
-    """bench/<name>.py loaded as a module (bench/ is not a package)."""
-    path = ROOT / "bench" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"{name}_for_test", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def _module() -> ModuleType:
-    return _bench("bench_seeds_errors")
+    return load_bench("bench_seeds_errors")
 
 
 def _run(tmp: Path, span_err_px: np.ndarray, tip_out_px: float) -> Path:
@@ -91,7 +79,7 @@ def test_missing_run_names_what_to_run_first(
 
 
 def _limit_module() -> ModuleType:
-    return _bench("bench_filter_limit")
+    return load_bench("bench_filter_limit")
 
 
 def test_filter_limit_bench_scores_white_fixes_better_than_slow_ones() -> None:

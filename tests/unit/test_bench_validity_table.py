@@ -2,22 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-from types import ModuleType
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _module() -> ModuleType:
-    path = ROOT / "bench" / "bench_validity.py"
-    spec = importlib.util.spec_from_file_location("bench_validity_for_test", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+from tests.unit.bench_module import load_bench
 
 
 def _row(range_m: float, dr_frac: float | None, dz_m: float = 0.0) -> dict[str, object]:
@@ -29,7 +14,7 @@ def _row(range_m: float, dr_frac: float | None, dz_m: float = 0.0) -> dict[str, 
 
 
 def test_confirmed_table_gives_the_far_track_error_of_invalid_frames() -> None:
-    bv = _module()
+    bv = load_bench("bench_validity")
     rows = [_row(1800.0, 0.03, 60.0), _row(2000.0, -0.04, -80.0), _row(2200.0, None)]
     table = bv._band_table(rows)
     line = next(s for s in table.splitlines() if s.startswith(" 1500-2500") and "/" in s)
