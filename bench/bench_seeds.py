@@ -66,6 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-sun", action="store_true", help="as bench_tracking --no-sun")
     ap.add_argument("--heading", choices=("aircraft", "paper"), default="aircraft")
     ap.add_argument("--smooth", action="store_true", help="as bench_tracking --smooth")
+    ap.add_argument("--hfov-deg", type=bt._hfov_deg, default=None,
+                    help="as bench_tracking --hfov-deg")  # fmt: skip
     args = ap.parse_args(argv)
     try:
         seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
@@ -85,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
             flags.append("--no-sun")
         if args.smooth:
             flags.append("--smooth")
+        if args.hfov_deg is not None:
+            flags += ["--hfov-deg", str(args.hfov_deg)]
         run_args = bt.build_parser().parse_args(flags)
         work = Path(args.work) / f"seed{seed}"
         work.mkdir(parents=True, exist_ok=True)
@@ -92,7 +96,9 @@ def main(argv: list[str] | None = None) -> int:
             table[name].append((seed, _cells(bt.run_scenario(name, run_args, work, video))))
     sun = "no sun" if args.no_sun else "the scenario's sun"
     kind = "offline smoothed track (--smooth)" if args.smooth else "causal track"
-    print(f"codec {args.codec}, heading model {args.heading}, {sun}, seeds {args.seeds}, {kind}")
+    lens = "" if args.hfov_deg is None else f", HFOV {args.hfov_deg:g} deg"
+    print(f"codec {args.codec}, heading model {args.heading}, {sun}, seeds {args.seeds}, "
+          f"{kind}{lens}")  # fmt: skip
     for name in names:
         print(f"\n{name}\n{HEADER}")
         rows = table[name]

@@ -96,11 +96,22 @@ class Run:
     extra: dict[str, float] = field(default_factory=dict)
 
 
-def _render(
-    work: Path, name: str, max_frames: int | None, video: VideoSpec, seed: int | None = None
-) -> Path:
+def _scenario(name: str, seed: int | None, hfov_deg: float | None = None) -> Scenario:
+    """The table's scenario `name`, with another seed and camera field of view if given."""
     scen, own_seed, over = SCENARIOS[name]
-    sc = make_scenario(scen, seed=own_seed if seed is None else seed, **over)
+    camera = {} if hfov_deg is None else {"hfov_deg": hfov_deg}
+    return make_scenario(scen, seed=own_seed if seed is None else seed, **over, **camera)
+
+
+def _render(
+    work: Path,
+    name: str,
+    max_frames: int | None,
+    video: VideoSpec,
+    seed: int | None = None,
+    hfov_deg: float | None = None,
+) -> Path:
+    sc = _scenario(name, seed, hfov_deg)
     run = work / name
     meta = run / "scenario.json"
     if meta.is_file():
@@ -449,13 +460,28 @@ def build_parser() -> argparse.ArgumentParser:
         "--smooth", action="store_true",
         help="chain: score the offline RTS-smoothed track (`track --smooth`), not the causal one",
     )  # fmt: skip
+    ap.add_argument(
+        "--hfov-deg", type=_hfov_deg, default=None,
+        help="render with this horizontal field of view instead of the scenario's 20 deg (a "
+        "what-if for the lens; keep one WORK per field of view)",
+    )  # fmt: skip
     return ap
+
+
+def _hfov_deg(text: str) -> float:
+    """--hfov-deg: a field of view in degrees, 1-120."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected degrees, got {text!r}") from None
+    if not 1.0 <= v <= 120.0:
+        raise argparse.ArgumentTypeError(f"expected 1-120 degrees, got {text}")
+    return v
 
 
 def run_scenario(name: str, args: argparse.Namespace, work: Path, video: VideoSpec) -> Run:
     """One scenario of main's table (rendered into work/name once), scored."""
-    scen, seed, over = SCENARIOS[name]
-    sc = make_scenario(scen, seed=seed if args.seed is None else args.seed, **over)
+    sc = _scenario(name, args.seed, args.hfov_deg)
     crab = -math.radians(sc.crab_deg) if args.crab_known else 0.0
     filt = ApproachFilter(up_cam=_up_cam(sc), crab_rad=crab)
     icfg = integrity.IntegrityConfig(
@@ -466,7 +492,7 @@ def run_scenario(name: str, args: argparse.Namespace, work: Path, video: VideoSp
     if args.vision == "oracle":
         outs, truth = _oracle(sc, filt, icfg, args)
     else:
-        run = _render(work, name, args.frames, video, args.seed)
+        run = _render(work, name, args.frames, video, args.seed, args.hfov_deg)
         t0 = time.perf_counter()
         if args.replay and (run / "fixes.npz").is_file():
             outs = _replay(run, filt, icfg)

@@ -1,11 +1,12 @@
 """bench/bench_tracking.py: the far band's z RMSE of the confirmed track, valid or not, printed
-under issue 4's 1.5-2.5 km bar (no row is valid there)."""
+under issue 4's 1.5-2.5 km bar (no row is valid there); the lens what-if (--hfov-deg)."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+import pytest
 
 from service.tracking.output import TrackOutput, TrackStatus
 from tests.unit.bench_module import load_bench
@@ -29,3 +30,14 @@ def test_far_confirmed_track_error_is_reported_though_no_row_is_valid() -> None:
     assert math.isclose(run.extra["far_confirmed_z_rmse_m"], math.sqrt((30.0**2 + 40.0**2) / 2))
     line = next(s for s in bt.report({"approach": run}).splitlines() if "valid or not" in s)
     assert "35.355" in line and "n/a" in line
+
+
+def test_hfov_override_reaches_the_scenario_and_is_checked() -> None:
+    bt = load_bench("bench_tracking")
+    args = bt.build_parser().parse_args(["--hfov-deg", "10"])
+    sc = bt._scenario("crab20", args.seed, args.hfov_deg)
+    assert sc.hfov_deg == 10.0 and sc.crab_deg == 20.0  # the scenario's own overrides kept
+    assert bt._scenario("approach", None).hfov_deg == 20.0
+    for bad in ("0", "200", "wide"):
+        with pytest.raises(SystemExit):
+            bt.build_parser().parse_args(["--hfov-deg", bad])
