@@ -221,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default="approach", help="comma-separated scenarios")
     ap.add_argument("--codec", choices=CODECS, default="mp4v", help="video codec of the renders")
     ap.add_argument("--bitrate-mbps", type=float, default=None, help="h264/h265 bit rate")
+    ap.add_argument("--hfov-deg", type=bt._hfov_deg, default=None,
+                    help="as bench_tracking --hfov-deg")  # fmt: skip
     ap.add_argument("--rerun", action="store_true", help="step the chain again, new record")
     ap.add_argument("--per-run", action="store_true", help="also print each run's table")
     ap.add_argument(
@@ -252,6 +254,8 @@ def main(argv: list[str] | None = None) -> int:
         flags = ["--codec", args.codec] + ([] if seed is None else ["--seed", str(seed)])
         if args.bitrate_mbps is not None:
             flags += ["--bitrate-mbps", str(args.bitrate_mbps)]
+        if args.hfov_deg is not None:
+            flags += ["--hfov-deg", str(args.hfov_deg)]
         run_args = bt.build_parser().parse_args(flags)
         work = Path(args.work) / ("" if seed is None else f"seed{seed}")
         work.mkdir(parents=True, exist_ok=True)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from tests.unit.bench_module import load_bench
 
 
@@ -25,3 +27,9 @@ def test_confirmed_table_gives_the_far_track_error_of_invalid_frames() -> None:
     assert float(z_rmse) == 70.7  # sqrt((60^2 + 80^2) / 2)
     assert float(pl) == 0.4
     assert not any(s.startswith("  300-800") and "/" in s for s in table.splitlines())
+
+
+def test_hfov_what_if_is_checked() -> None:
+    bv = load_bench("bench_validity")
+    with pytest.raises(SystemExit):
+        bv.main(["--hfov-deg", "0"])
