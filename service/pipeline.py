@@ -154,7 +154,11 @@ class ChainConfig:
     max_offset_drift_per_s / max_offset_scatter_px: valid also needs the fuselage's offset
     between the tips to hold still (`_steady_tips`: drift below max_offset_drift_per_s,
     fraction of the span per second, and RMS scatter about it below max_offset_scatter_px,
-    over offset_min_fixes offsets of the last offset_window_s);
+    over offset_min_fixes offsets of the last offset_window_s); max_offset_jump_px /
+    max_offset_jump_frac / offset_jump_min_span_px: from offset_jump_min_span_px measured
+    span, a span whose fuselage offset lies farther from the median of those recent offsets
+    than max_offset_jump_px and max_offset_jump_frac of the span is not measured
+    (`_offset_jumped`; inf = off);
     tracker: the track stage (ApproachFilter: EKF, heading compensation, track management);
     integrity: the monitor's alert limit and rules (valid only within them);
     bearing_floor_px: direction error that does not average out (mast shake), added across
@@ -267,6 +271,9 @@ class ChainConfig:
     offset_min_fixes: int = 8
     max_offset_drift_per_s: float = 0.04
     max_offset_scatter_px: float = 2.0
+    max_offset_jump_px: float = 1.5
+    max_offset_jump_frac: float = 0.01
+    offset_jump_min_span_px: float = 40.0
     tracker: TrackStage = field(default_factory=ApproachFilter)
     # The chain requires positive evidence of flight: a still cloud feature whose fixes
     # agree with each other is never valid (issue 4); and a known range rate: a young track
@@ -694,6 +701,9 @@ def _measure_span(  # noqa: PLR0917 - _measure's inputs
         # A uniform line (a cloud edge): no fuselage stands out between the tips; or the
         # fuselage is far off their midpoint: a tip ran along something beside the wing.
         return target, None, noise, None
+    if _offset_jumped(state.tip_offsets, peak.offset_frac, meas.span_px, cfg):
+        # One tip latched onto something that stays put in the image (_offset_jumped).
+        return target, None, noise, None
     tips = meas.tips_uv
     m = cfg.edge_margin_px
     if np.any(tips < m) or np.any(tips[:, 0] > w - 1 - m) or np.any(tips[:, 1] > h - 1 - m):
@@ -1106,6 +1116,41 @@ def _steady_tips(offsets: tuple[tuple[float, float, float], ...], cfg: ChainConf
     res_px = (frac - (at0 + drift * (t - t[0]))) * np.asarray([o[2] for o in offsets])
     # RMS, not a robust spread: a few jumps among steady offsets are what it must see.
     return float(np.sqrt(np.mean(res_px**2))) <= cfg.max_offset_scatter_px
+
+
+def _offset_jumped(
+    offsets: tuple[tuple[float, float, float], ...],
+    offset_frac: float,
+    span_px: float,
+    cfg: ChainConfig,
+) -> bool:
+    """Whether this frame's fuselage offset from the tips' midpoint (offset_frac of span_px)
+    lies farther from the median of the recent offsets (_recent_offsets, at least
+    offset_min_fixes of them) than max_offset_jump_px and max_offset_jump_frac of the span;
+    never below offset_jump_min_span_px.
+
+    The fuselage is measured between the tips, not from them: when one tip latches onto
+    something that stays put in the image, the tips' midpoint moves by half the tip's error
+    and the fuselage does not. Seed-1 departure, H.264 8 Mbit/s, frames 293-333 (237-275 m,
+    130-115 px): the left tip runs 2-9.5 px long three times over ~8 frames (the background
+    lags the bright edge of a cloud the sky darkens behind by ~0.65 grey levels a frame, by
+    -10 grey levels just below-left of the tip, and keep_region holds it once it is inside
+    the aircraft's region, where it grows to -17), and the offset goes from -1.2 +- 0.35 px to
+    +0.1, +1.0, +1.8 ... +3.8 px; with the true sky as the background no tip latches there.
+    Those spans reached the filter, which stayed 1-1.8 m short from 240 to 300 m. A refused
+    span is not recorded (_recent_offsets), so the median stays the aircraft's own until the
+    latch lets go or the offsets age out of offset_window_s. Measured (docs/core.md, session
+    13): departure < 300 m range RMSE H.264 0.719 -> 0.220 m, mp4v 0.252 -> 0.238 m; below
+    40 px of span (800-1100 m) the refused spans were mostly bad ones, but refusing them cost
+    the mp4v seed-1 approach at 300-800 m (0.819 -> 0.941 %). Near the camera the offset
+    moves by itself (up to 2.3 px in 1 s at 200-240 px on the departure at 130-150 m): hence
+    the fraction of the span.
+    """
+    if not span_px >= cfg.offset_jump_min_span_px or len(offsets) < cfg.offset_min_fixes:
+        return False
+    med = median_small(np.asarray([o[1] for o in offsets], dtype=np.float64))
+    jump_px = abs(offset_frac - med) * span_px
+    return jump_px > max(cfg.max_offset_jump_px, cfg.max_offset_jump_frac * span_px)
 
 
 def _recent_fixes(

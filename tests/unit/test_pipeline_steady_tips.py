@@ -1,13 +1,20 @@
 """The steady-tips rule of `valid` (service.pipeline._steady_tips): a tip latched on
 something that stays put in the image while the aircraft moves makes the fuselage drift
-between the tips; a rigid aircraft's fuselage holds its place."""
+between the tips; a rigid aircraft's fuselage holds its place. And the per-frame refusal of
+a span whose fuselage offset jumps from the recent ones (service.pipeline._offset_jumped)."""
 
 import dataclasses
 
 import numpy as np
 
 from calibration.camera_file import CameraIntrinsics
-from service.pipeline import ChainConfig, _recent_offsets, _steady_tips, initial_state
+from service.pipeline import (
+    ChainConfig,
+    _offset_jumped,
+    _recent_offsets,
+    _steady_tips,
+    initial_state,
+)
 from service.tracking.output import WingspanMeasurement
 
 CFG = ChainConfig(wingspan_m=8.5)
@@ -71,3 +78,28 @@ def test_offsets_window_and_what_is_recorded() -> None:
     assert [t for t, _, _ in hist] == [k / FPS for k in kept]
     no_offset = dataclasses.replace(meas, fuselage_offset_frac=None)
     assert _recent_offsets(dataclasses.replace(state, tip_offsets=()), 0.0, no_offset) == ()
+
+
+def test_a_span_whose_fuselage_offset_jumps_is_refused() -> None:
+    # The seed-1 departure on H.264 at ~240 m (130 px): the offset held at -1.2 +- 0.35 px,
+    # then the left tip latched onto a held cloud edge 3.6 px past it: +1.0 px.
+    span = 130.0
+    hist = _offsets(0.0, 0.35 / span, span_px=span)
+    hist = tuple((t, v - 1.2 / span - 0.01, s) for t, v, s in hist)
+    assert not _offset_jumped(hist, -1.2 / span, span, CFG)
+    assert not _offset_jumped(hist, -0.2 / span, span, CFG)  # 1 px: within the noise
+    assert _offset_jumped(hist, 1.0 / span, span, CFG)
+    assert _offset_jumped(hist, -4.0 / span, span, CFG)  # either way
+
+
+def test_an_offset_jump_is_judged_against_the_span_and_needs_a_history() -> None:
+    # Near the camera the offset moves by itself: 2 px of 240 are within 1 % of the span.
+    near = tuple((t, 0.0, 240.0) for t, _, _ in _offsets(0.0, 0.0))
+    assert not _offset_jumped(near, 2.0 / 240.0, 240.0, CFG)
+    assert _offset_jumped(near, 3.0 / 240.0, 240.0, CFG)
+    # Below offset_jump_min_span_px, or without offset_min_fixes offsets, nothing is refused.
+    far = tuple((t, 0.0, 30.0) for t, _, _ in _offsets(0.0, 0.0))
+    assert not _offset_jumped(far, 3.0 / 30.0, 30.0, CFG)
+    assert not _offset_jumped(near[: CFG.offset_min_fixes - 1], 3.0 / 240.0, 240.0, CFG)
+    off = dataclasses.replace(CFG, max_offset_jump_px=float("inf"))
+    assert not _offset_jumped(near, 30.0 / 240.0, 240.0, off)
