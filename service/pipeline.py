@@ -273,7 +273,7 @@ class ChainConfig:
     max_offset_scatter_px: float = 2.0
     max_offset_jump_px: float = 1.5
     max_offset_jump_frac: float = 0.01
-    offset_jump_min_span_px: float = 40.0
+    offset_jump_min_span_px: float = 60.0
     tracker: TrackStage = field(default_factory=ApproachFilter)
     # The chain requires positive evidence of flight: a still cloud feature whose fixes
     # agree with each other is never valid (issue 4); and a known range rate: a young track
@@ -1140,9 +1140,11 @@ def _offset_jumped(
     Those spans reached the filter, which stayed 1-1.8 m short from 240 to 300 m. A refused
     span is not recorded (_recent_offsets), so the median stays the aircraft's own until the
     latch lets go or the offsets age out of offset_window_s. Measured (docs/core.md, session
-    13): departure < 300 m range RMSE H.264 0.719 -> 0.220 m, mp4v 0.252 -> 0.238 m; below
-    40 px of span (800-1100 m) the refused spans were mostly bad ones, but refusing them cost
-    the mp4v seed-1 approach at 300-800 m (0.819 -> 0.941 %). Near the camera the offset
+    13): departure < 300 m range RMSE H.264 0.719 -> 0.220 m, mp4v 0.252 -> 0.238 m. Far
+    away the refused spans were mostly bad ones too, but refusing them cost the mp4v
+    approach at 300-800 m: from every span seed 1 0.819 -> 0.941 % (refusals at 800-1100 m,
+    28-39 px), from 40 px seed 3 0.434 -> 0.691 %; from 60 px the approach seeds 1-4 are
+    unchanged on both codecs. Near the camera the offset
     moves by itself (up to 2.3 px in 1 s at 200-240 px on the departure at 130-150 m): hence
     the fraction of the span.
     """
