@@ -1132,21 +1132,22 @@ def _offset_jumped(
     The fuselage is measured between the tips, not from them: when one tip latches onto
     something that stays put in the image, the tips' midpoint moves by half the tip's error
     and the fuselage does not. Seed-1 departure, H.264 8 Mbit/s, frames 293-333 (237-275 m,
-    130-115 px): the left tip runs 2-9.5 px long three times over ~8 frames (the background
-    lags the bright edge of a cloud the sky darkens behind by ~0.65 grey levels a frame, by
-    -10 grey levels just below-left of the tip, and keep_region holds it once it is inside
-    the aircraft's region, where it grows to -17), and the offset goes from -1.2 +- 0.35 px to
-    +0.1, +1.0, +1.8 ... +3.8 px; with the true sky as the background no tip latches there.
-    Those spans reached the filter, which stayed 1-1.8 m short from 240 to 300 m. A refused
-    span is not recorded (_recent_offsets), so the median stays the aircraft's own until the
-    latch lets go or the offsets age out of offset_window_s. Measured (docs/core.md, session
-    13): departure < 300 m range RMSE H.264 0.719 -> 0.220 m, mp4v 0.252 -> 0.238 m. Far
-    away the refused spans were mostly bad ones too, but refusing them cost the mp4v
-    approach at 300-800 m: from every span seed 1 0.819 -> 0.941 % (refusals at 800-1100 m,
-    28-39 px), from 40 px seed 3 0.434 -> 0.691 %; from 60 px the approach seeds 1-4 are
-    unchanged on both codecs. Near the camera the offset
-    moves by itself (up to 2.3 px in 1 s at 200-240 px on the departure at 130-150 m): hence
-    the fraction of the span.
+    130-115 px): the left tip runs 2-9.5 px long three times over ~8 frames (the sky there
+    darkens by ~0.65 grey levels a frame as the bright edge of a cloud drifts past; the
+    background lags it by ~10 grey levels just below-left of the tip, and keep_region holds
+    that once it lies inside the aircraft's region, where it grows to 17), and the offset goes
+    from -1.2 +- 0.35 px to +0.1, +1.0, +1.8 ... +3.8 px; with the true sky as the background
+    no tip latches there. Those spans reached the filter, which stayed 1-1.8 m short from 240
+    to 300 m. A refused span is not recorded (_recent_offsets), so the median stays the
+    aircraft's own until the latch lets go or the offsets age out of offset_window_s.
+    Measured (docs/core.md, session 13): departure < 300 m range RMSE H.264 0.719 -> 0.220 m,
+    mp4v 0.252 -> 0.238 m; the mp4v crab 20 0.284 -> 0.427 m (a latch there that persists
+    with both tips long, the offset hardly moving). Far away the refused spans were mostly
+    bad ones too, but refusing them cost the mp4v approach at 300-800 m: from every span
+    seed 1 0.819 -> 0.941 % (refusals at 800-1100 m, 28-39 px), from 40 px seed 3 0.434 ->
+    0.691 %; from 60 px the approach seeds 1-4 are unchanged on both codecs. Near the camera
+    the offset moves by itself (up to 2.3 px from the last second's median at 200-240 px, the
+    departure at 130-150 m): hence the fraction of the span.
     """
     if not span_px >= cfg.offset_jump_min_span_px or len(offsets) < cfg.offset_min_fixes:
         return False
