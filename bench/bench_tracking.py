@@ -308,7 +308,7 @@ def _score(name: str, outs: list[Any], truth: Truth, fps: float) -> Run:
     )  # fmt: skip
     six = truth.visible[:n] & (truth.span_px[:n] >= 6.0)
     nd = max(int(det.sum()), 1)
-    extra = {}
+    extra: dict[str, float] = {}
     if far_dz:
         extra["far_confirmed_z_rmse_m"] = math.sqrt(float(np.mean(np.square(far_dz))))
     return Run(name, all_bands(m), inside / nd, inside3 / nd,

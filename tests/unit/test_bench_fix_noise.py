@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
@@ -13,10 +12,6 @@ import pytest
 from tests.unit.bench_module import load_bench
 
 FB_PX_M = 30000.0  # focal length (px) x wingspan (m): span_px = FB / range
-
-
-def _module() -> ModuleType:
-    return load_bench("bench_seeds_errors")
 
 
 def _run(tmp: Path, span_err_px: np.ndarray, tip_out_px: float) -> Path:
@@ -44,7 +39,7 @@ def _run(tmp: Path, span_err_px: np.ndarray, tip_out_px: float) -> Path:
 
 
 def test_span_error_and_tips_are_recovered(tmp_path: Path) -> None:
-    mod = _module()
+    mod = load_bench("bench_seeds_errors")
     err = np.full(900, 0.5)
     run = _run(tmp_path, err, tip_out_px=-0.25)
     rng, got = mod.span_errors(run)
@@ -60,7 +55,7 @@ def test_span_error_and_tips_are_recovered(tmp_path: Path) -> None:
 
 
 def test_correlation_tells_white_from_slow_error() -> None:
-    mod = _module()
+    mod = load_bench("bench_seeds_errors")
     gen = np.random.default_rng(3)
     white = gen.normal(size=3000)
     slow = np.convolve(gen.normal(size=3100), np.ones(60) / 60.0, mode="valid")[:3000]
@@ -73,18 +68,14 @@ def test_correlation_tells_white_from_slow_error() -> None:
 def test_missing_run_names_what_to_run_first(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    mod = _module()
+    mod = load_bench("bench_seeds_errors")
     assert mod.main(["--work", str(tmp_path), "--seeds", "3"]) == 2
     assert "bench/bench_seeds.py --work" in capsys.readouterr().err
 
 
-def _limit_module() -> ModuleType:
-    return load_bench("bench_filter_limit")
-
-
 def test_filter_limit_bench_scores_white_fixes_better_than_slow_ones() -> None:
     # bench/bench_filter_limit.py: the same span sigma, all white against mostly slow.
-    mod = _limit_module()
+    mod = load_bench("bench_filter_limit")
     filt = mod.ApproachFilter(heading=False)
     white = np.array([mod.score(mod.one_run(filt, 0.7, 0.0, 1.5, s)) for s in range(2)])
     slow = np.array([mod.score(mod.one_run(filt, 0.7, 0.6, 3.0, s)) for s in range(2)])
