@@ -17,7 +17,9 @@ Printed for all runs together, per band of true range: the frames whose true spa
 >= 6 px, the share of them that is valid, the first rule that blocks the others (the
 integrity monitor's reason, then the chain's: service.pipeline.chain_rules_reason), and over
 the valid frames the 2-sigma coverage of the range and of the 3-D position, the p95 of
-|range error| / sigma_range and the wild rows (> 20 % off).
+|range error| / sigma_range, the wild rows (> 20 % off), and the integrity: the largest
+3-D error over the protection level and the valid rows whose error exceeds it (the
+protection level must bound every error: any row over it is a failure of the monitor).
 """
 
 from __future__ import annotations
@@ -86,11 +88,9 @@ def _record(name: str, run_args: argparse.Namespace, work: Path, video: Any) -> 
     return rec
 
 
-def _cfg(
-    run: Path, overrides: dict[str, Any] | None = None
-) -> tuple[Any, pipeline.ChainConfig, integrity.IntegrityConfig]:
-    """The camera, and the chain and monitor configuration bench_tracking uses (rules and
-    floors only: the track stage is not run here)."""
+def _cfg(run: Path, overrides: dict[str, Any] | None = None) -> tuple[Any, pipeline.ChainConfig]:
+    """The camera, and the chain configuration (with its monitor's) bench_tracking uses
+    (rules and floors only: the track stage is not run here)."""
     cam = load_camera(run / "camera.yaml")
     wingspan = float(json.loads((run / "scenario.json").read_text(encoding="utf-8"))["scenario"]
                      ["wingspan_m"])  # fmt: skip
@@ -100,14 +100,14 @@ def _cfg(
     )
     cfg = pipeline.ChainConfig(wingspan_m=wingspan, integrity=icfg,
                                bearing_floor_px=bt.BEARING_FLOOR_PX)  # fmt: skip
-    return cam, replace(cfg, **(overrides or {})), icfg
+    return cam, replace(cfg, **(overrides or {}))
 
 
 def _evaluate(
     run: Path, rec: list[FrameDiag], overrides: dict[str, Any] | None = None
 ) -> list[dict[str, Any]]:
     """Per frame: truth, reason ("ok" = valid), and for valid frames the errors."""
-    cam, cfg, icfg0 = _cfg(run, overrides)
+    cam, cfg = _cfg(run, overrides)
     truth = bt._truth_csv(run)
     rows = []
     for i, d in enumerate(rec[: len(truth.range_m)]):
@@ -122,11 +122,7 @@ def _evaluate(
             row["reason"] = "no-track"
             rows.append(row)
             continue
-        icfg = replace(
-            icfg0,
-            bearing_floor_rad=pipeline._bearing_floor_rad(state, track, d.fixes),
-            range_floor_frac=pipeline._range_floor_frac(state, track, d.fixes, d.residuals),
-        )
+        icfg = pipeline.integrity_config(state, track, d.fixes, d.residuals)
         rep = integrity.assess(track, d.t_s, icfg)
         reason = rep.reason
         if reason == "ok":
@@ -152,13 +148,20 @@ def _evaluate(
             row["z_r"] = abs(row["dr"]) / sig_r
             row["in3"] = float(err @ np.linalg.solve(cov, err)) <= CHI2_3DOF_2SIGMA
             row["wild"] = float(np.linalg.norm(err)) > 0.2 * float(truth.range_m[i])
+            row["e_pl"] = float(np.linalg.norm(err)) / rep.protection_level_m
         rows.append(row)
     return rows
 
 
+def _pl_figures(val: list[dict[str, Any]]) -> str:
+    """The largest 3-D error over the protection level, and the rows above 1, of valid rows."""
+    e_pl = np.asarray([r["e_pl"] for r in val])
+    return f"{np.max(e_pl):10.2f}  {int(np.sum(e_pl > 1.0)):7d}"
+
+
 def _band_table(rows: list[dict[str, Any]]) -> str:
     lines = ["band m        >=6px  valid  top blocking reasons (share of the >=6px frames)"]
-    cov = ["band m        valid  2sig range  2sig 3-D  p95 |dr|/sig  wild"]
+    cov = ["band m        valid  2sig range  2sig 3-D  p95 |dr|/sig  wild  max err/PL  over PL"]
     for lo, hi in BANDS_M:
         inb = [r for r in rows if lo <= r["range"] < hi and r["visible"]]
         six = [r for r in inb if r["span"] >= 6.0]
@@ -174,7 +177,7 @@ def _band_table(rows: list[dict[str, Any]]) -> str:
             cov.append(
                 f"{lo:5.0f}-{hi:<5.0f} {len(val):7d}  {np.mean(z <= 2.0):10.2f}"
                 f"  {np.mean([r['in3'] for r in val]):8.2f}  {np.percentile(z, 95):12.2f}"
-                f"  {sum(r['wild'] for r in val):4d}"
+                f"  {sum(r['wild'] for r in val):4d}  {_pl_figures(val)}"
             )
     conf = [
         "band m    confirmed  range err mean / RMS %   z RMSE m   median PL / range   "
@@ -200,7 +203,8 @@ def _band_table(rows: list[dict[str, Any]]) -> str:
         cov.append(
             f"all         {len(val):7d}  {np.mean(z <= 2.0):10.2f}"
             f"  {np.mean([r['in3'] for r in val]):8.2f}  {np.percentile(z, 95):12.2f}"
-            f"  {sum(r['wild'] for r in val):4d}   valid while not visible: {nv}"
+            f"  {sum(r['wild'] for r in val):4d}  {_pl_figures(val)}"
+            f"   valid while not visible: {nv}"
         )
     near = [r["dr"] for r in val if r["range"] < 300.0]
     mid = [abs(r["dr"]) / r["range"] for r in val if 300.0 <= r["range"] < 800.0]

@@ -215,6 +215,14 @@ class ChainConfig:
     seed 1-4 approaches and the seed-1 six scenarios on both codecs, bench/bench_validity.py
     and docs/core.md: pooled 2-sigma range coverage 0.96 / 0.99 (mp4v / H.264 8 Mbit/s
     approaches), 0.93 / 0.96 (six scenarios), against 1.00 everywhere with the fixed floors);
+    pl_span_bias_px: a span error in pixels that no covariance shows, added as a bias bound
+    (over the predicted span, times the range) to the protection level and not to the
+    reported sigma (`_range_bias_frac`, service.tracking.integrity): a tip run onto a
+    cloud's texture makes the fixes of seconds long by 1-2.5 px together (10 deg renders,
+    approach seed 3 at 1.25 km, span 49 px: 3.5 % short for 1.5 s, 5.5 sigma, above the
+    Gaussian protection level on 11 valid rows). 1.0 px: no valid row above it on the
+    seed 1-4 approaches at 10 and 20 deg and the seed-1 six scenarios, both codecs, at a
+    cost of 3-8 % of the valid rows at 20 deg (docs/core.md, session 14);
     motion_window_s / motion_min_fixes / motion_min_span_s / motion_k: the evidence of motion
     (`_moving`): a straight-line fit over the fixes of the last motion_window_s (at least
     motion_min_fixes of them spanning motion_min_span_s) must show a speed motion_k sigma
@@ -301,6 +309,7 @@ class ChainConfig:
     span_floor_px: float = 0.7
     line_span_floor_px: float = 1.2
     min_span_floor_px: float = 0.15
+    pl_span_bias_px: float = 1.0
     scatter_floor_k: float = 0.7
     bearing_scatter_k: float = 0.6
     residual_median_k: float = 1.0
@@ -327,7 +336,7 @@ class ChainConfig:
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
         for name in ("min_span_floor_px", "scatter_floor_k", "bearing_scatter_k",
-                     "residual_median_k"):  # fmt: skip
+                     "residual_median_k", "pl_span_bias_px"):  # fmt: skip
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 100.0):
                 raise ValueError(f"{name} must be in [0, 100], got {v}")
@@ -1038,11 +1047,7 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     )
     restarted = switch or new_track is not track
     fixes = _recent_fixes(state, new_track, fix, restarted=restarted)
-    icfg = replace(
-        cfg.integrity,
-        bearing_floor_rad=_bearing_floor_rad(state, new_track, fixes),
-        range_floor_frac=_range_floor_frac(state, new_track, fixes, scatter),
-    )
+    icfg = integrity_config(state, new_track, fixes, scatter)
     out = apply_integrity(out, new_track, icfg)
     offsets = _recent_offsets(state, t_s, meas)
     valid = out.valid and chain_rules_reason(scatter, fixes, offsets, cfg) == "ok"
@@ -1223,6 +1228,35 @@ def _keep_old_inside(
     mean = fresh.mean.copy()
     mean[y0:y1, x0:x1] = old.mean[y0:y1, x0:x1]
     return BackgroundModel(mean, fresh.noise_sigma, 0, gradient_magnitude(mean))
+
+
+def integrity_config(
+    state: ChainState,
+    track: TrackState | None,
+    fixes: tuple[tuple[float, float, float, float], ...],
+    residuals: tuple[tuple[float, float], ...],
+) -> IntegrityConfig:
+    """The monitor's configuration for this frame: cfg.integrity with the floors and the
+    bias bound the chain measures of its own track (`_bearing_floor_rad`,
+    `_range_floor_frac`, `_range_bias_frac`)."""
+    return replace(
+        state.cfg.integrity,
+        bearing_floor_rad=_bearing_floor_rad(state, track, fixes),
+        range_floor_frac=_range_floor_frac(state, track, fixes, residuals),
+        range_bias_frac=_range_bias_frac(state, track),
+    )
+
+
+def _range_bias_frac(state: ChainState, track: TrackState | None) -> float:
+    """The protection level's bias bound as a fraction of the range: pl_span_bias_px over
+    the span the track predicts (dR / R = d(span) / span; at least 1 px of span). 0 without
+    a track in front of the camera."""
+    cfg = state.cfg
+    if track is None or not track.x[2] > 1.0:
+        return 0.0
+    range_m = float(np.linalg.norm(track.x[:3]))
+    span_px = max(math.sqrt(state.cam.fx * state.cam.fy) * cfg.wingspan_m / range_m, 1.0)
+    return cfg.pl_span_bias_px / span_px
 
 
 def _range_floor_frac(

@@ -3,7 +3,12 @@
 From the filter's covariance each output gets 1-sigma accuracies (horizontal, vertical,
 range) and a protection level
 
-    PL = k * sqrt(lambda_max(P_pos))            (k = 5.33: ~1e-7 for a Gaussian 3-D axis)
+    PL = k * sqrt(lambda_max(P_pos)) + R * b    (k = 5.33: ~1e-7 for a Gaussian 3-D axis)
+
+where b (`range_bias_frac`) bounds a relative range error that is not Gaussian and that no
+covariance shows: a wing tip run a pixel or two onto a cloud's texture for seconds makes
+every fix of those seconds long by the same amount (in the GBAS manner, a bias bound added
+to the Gaussian term, not folded into sigma: the reported 1-sigma stays what it is).
 
 The output is valid only while ALL of these hold:
 - the track is confirmed (coasting, tentative and lost are invalid at once: a loss of the
@@ -68,7 +73,10 @@ class IntegrityConfig:
     shake, residual distortion; e.g. 0.15 px / focal length), added across the line of sight
     to the reported covariance; range_floor_frac: relative 1-sigma range error that does not
     average out (a systematic span error over the span: the chain sets it from the predicted
-    span each frame), added along the line of sight; min_speed_mps / max_speed_mps: an
+    span each frame), added along the line of sight; range_bias_frac: the relative range
+    error bound added (times the range) to the protection level and not to the covariance
+    (the chain sets it from the predicted span each frame: ChainConfig.pl_span_bias_px over
+    the span); min_speed_mps / max_speed_mps: an
     aircraft on approach or
     climb-out moves at flying speed: a confirmed track of a still object (a tree top, a
     cloud feature) or of something impossibly fast is not the aircraft; min_flight_evidence_s
@@ -93,6 +101,7 @@ class IntegrityConfig:
     max_frame_gap_s: float = 0.08
     bearing_floor_rad: float = 0.0
     range_floor_frac: float = 0.0
+    range_bias_frac: float = 0.0
     min_speed_mps: float = 8.0
     max_speed_mps: float = 120.0
     flight_evidence: bool = False
@@ -171,8 +180,8 @@ def _assess(track: TrackState | None, t_s: float, cfg: IntegrityConfig) -> Integ
     cov = reported_cov(pos, track.p[:3, :3], cfg.bearing_floor_rad, cfg.range_floor_frac)
     sh, sv, sr = accuracies(pos, cov)
     lam = float(np.linalg.eigvalsh(0.5 * (cov + cov.T)).max())
-    pl = cfg.protection_k * math.sqrt(max(lam, 0.0))
     rng = float(np.linalg.norm(pos))
+    pl = cfg.protection_k * math.sqrt(max(lam, 0.0)) + rng * max(cfg.range_bias_frac, 0.0)
     al = cfg.alert_limit_m + cfg.alert_limit_range_frac * rng
     reason = "ok"
     nis_avg = getattr(track, "nis_avg", None)

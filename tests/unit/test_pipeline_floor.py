@@ -1,6 +1,6 @@
 """The reported covariance's floors and the chain's validity rules on synthetic fix sequences
 (service.pipeline: fix_scatter_frac, fix_bearing_scatter_rad, _range_floor_frac,
-_bearing_floor_rad, chain_rules_reason)."""
+_bearing_floor_rad, _range_bias_frac, integrity_config, chain_rules_reason)."""
 
 import math
 from typing import Any
@@ -14,11 +14,13 @@ from calibration.camera_file import CameraIntrinsics
 from service.pipeline import (
     ChainConfig,
     _bearing_floor_rad,
+    _range_bias_frac,
     _range_floor_frac,
     chain_rules_reason,
     fix_bearing_scatter_rad,
     fix_scatter_frac,
     initial_state,
+    integrity_config,
 )
 from service.tracking.output import TrackStatus
 from service.tracking.tracker import TrackState
@@ -233,3 +235,24 @@ def test_floors_are_finite_and_never_below_their_bounds(
         span = max(_span_px(float(np.linalg.norm(pos))), 1.0)
         low = min(CFG.min_span_floor_px, CFG.span_floor_px, CFG.line_span_floor_px) / span
         assert fr >= low * (1.0 - 1e-12)
+
+
+@pytest.mark.parametrize("range_m", [300.0, 1000.0, 2500.0])
+def test_range_bias_frac_is_the_bias_bound_over_the_predicted_span(range_m: float) -> None:
+    track = _track(range_m)
+    expected = CFG.pl_span_bias_px / _span_px(range_m)
+    assert _range_bias_frac(STATE, track) == pytest.approx(expected)
+    icfg = integrity_config(STATE, track, _approach(range_m), ())
+    assert icfg.range_bias_frac == pytest.approx(expected)
+    assert icfg.range_floor_frac == pytest.approx(
+        _range_floor_frac(STATE, track, _approach(range_m))
+    )
+    assert _range_bias_frac(STATE, None) == 0.0
+    off = initial_state(CAM, ChainConfig(wingspan_m=8.5, pl_span_bias_px=0.0))
+    assert _range_bias_frac(off, track) == 0.0
+
+
+@pytest.mark.parametrize("bad", [-0.5, math.nan, math.inf])
+def test_pl_span_bias_must_be_a_sane_number(bad: float) -> None:
+    with pytest.raises(ValueError, match="pl_span_bias_px"):
+        ChainConfig(wingspan_m=8.5, pl_span_bias_px=bad)

@@ -142,3 +142,30 @@ def test_range_floor_adds_along_the_line_of_sight_only() -> None:
     across /= np.linalg.norm(across)
     assert float(across @ extra @ across) == pytest.approx(0.0, abs=1e-9)
     assert np.array_equal(reported_cov(pos, base, 0.0, 0.0), base)
+
+
+def test_range_bias_adds_to_the_protection_level_not_to_sigma() -> None:
+    track = _track(1.0)
+    r = float(np.linalg.norm(track.x[:3]))
+    biased = replace(CFG, alert_limit_m=100.0, range_bias_frac=0.02)
+    plain = assess(track, 1.0, replace(biased, range_bias_frac=0.0))
+    rep = assess(track, 1.0, biased)
+    # PL = k sigma + R b, added linearly; the 1-sigma accuracies are those without the bias.
+    assert rep.protection_level_m == pytest.approx(CFG.protection_k * 1.0 + 0.02 * r)
+    assert (rep.sigma_horizontal_m, rep.sigma_vertical_m, rep.sigma_range_m) == (
+        plain.sigma_horizontal_m, plain.sigma_vertical_m, plain.sigma_range_m,
+    )  # fmt: skip
+    cov = apply(_out(track), track, biased).cov_cam_m2
+    cov0 = apply(_out(track), track, replace(biased, range_bias_frac=0.0)).cov_cam_m2
+    assert cov is not None and cov0 is not None
+    assert np.array_equal(cov, cov0)
+
+
+def test_range_bias_turns_a_track_near_the_limit_invalid() -> None:
+    # k sigma = 5.33 m is within the 10 m alert limit; 1 % of ~500 m of bias is not.
+    track = _track(1.0)
+    assert assess(track, 1.0, CFG).valid
+    rep = assess(track, 1.0, replace(CFG, range_bias_frac=0.01))
+    assert not rep.valid and rep.reason == "protection-level-exceeds-alert-limit"
+    nan = assess(track, 1.0, replace(CFG, range_bias_frac=math.nan))
+    assert not nan.valid
