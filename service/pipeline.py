@@ -63,14 +63,17 @@ from service.tracking.output import CameraFix, TrackOutput, TrackStatus, Wingspa
 from service.tracking.tracker import TrackStage, TrackState
 from service.vision.aircraft_region import aircraft_region, keep_region
 from service.vision.background import (
+    GAIN_RATIO_RANGE,
     BackgroundModel,
     BoxXYXY,
     edge_in,
+    gain_ratio,
     gradient_magnitude,
     init_background,
     to_gray,
     update_background,
     with_edge,
+    with_gain,
     with_local_edge,
 )
 from service.vision.far_blob import fuselage_blob
@@ -159,6 +162,13 @@ class ChainConfig:
     span, a span whose fuselage offset lies farther from the median of those recent offsets
     than max_offset_jump_px and max_offset_jump_frac of the span is not measured
     (`_offset_jumped`; inf = off);
+    gain_step_frac: a frame brighter or darker than the background by more than this
+    fraction (median ratio over a sparse grid, service.vision.background.gain_ratio) is a
+    step of the camera's gain (auto exposure; a cloud over the sun on fixed exposure): the
+    background, the aircraft's held region with it, is scaled by the ratio before the
+    difference (`_follow_gain`; 0 = off). Without it a 15-30 % step made every pixel of
+    textured sky a candidate and the held region a ghost, and the track was lost for 1-2 s
+    (the simulator's "exposure" scenario, docs/core.md session 14);
     tracker: the track stage (ApproachFilter: EKF, heading compensation, track management);
     integrity: the monitor's alert limit and rules (valid only within them);
     bearing_floor_px: direction error that does not average out (mast shake), added across
@@ -282,6 +292,7 @@ class ChainConfig:
     max_offset_jump_px: float = 1.5
     max_offset_jump_frac: float = 0.01
     offset_jump_min_span_px: float = 60.0
+    gain_step_frac: float = 0.03
     tracker: TrackStage = field(default_factory=ApproachFilter)
     # The chain requires positive evidence of flight: a still cloud feature whose fixes
     # agree with each other is never valid (issue 4); and a known range rate: a young track
@@ -976,6 +987,8 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
         )
         bg = _keep_old_inside(fresh, bg, state.keep_box)
         unconfirmed_since = t_s
+    elif cfg.gain_step_frac > 0.0:
+        bg = _follow_gain(bg, frame, cfg.gain_step_frac)
 
     track = state.track
     expect: Expectation | None = None
@@ -1204,6 +1217,18 @@ def _moving(fixes: tuple[tuple[float, float, float, float], ...], cfg: ChainConf
     u = v / speed
     sigma = math.sqrt(float(u * u @ var_v))
     return speed - cfg.motion_k * sigma >= cfg.integrity.min_speed_mps
+
+
+def _follow_gain(bg: BackgroundModel, frame: Frame, step_frac: float) -> BackgroundModel:
+    """bg scaled to this frame's gain when the frame is brighter or darker than it by more
+    than step_frac (median ratio, `gain_ratio`), within GAIN_RATIO_RANGE (a black or garbage
+    frame is not a gain step); else bg itself. Below step_frac the running average follows
+    (slow illumination change), and the chain's results are those without this stage."""
+    ratio = gain_ratio(frame.image, bg)
+    lo, hi = GAIN_RATIO_RANGE
+    if not (lo <= ratio <= hi) or abs(ratio - 1.0) <= step_frac:
+        return bg
+    return with_gain(bg, ratio)
 
 
 def _keep_old_inside(

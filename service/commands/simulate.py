@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,14 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--start-range-m", type=float, default=None, help="range at the start")
     p.add_argument("--end-range-m", type=float, default=None, help="range at the end")
+    p.add_argument(
+        "--gain-steps",
+        type=_gain_steps,
+        default=None,
+        metavar="T:G,...",
+        help="steps of the camera's gain: from T seconds on the image is G times as bright "
+        "(auto exposure), e.g. 3:1.25,6:1.0 (the exposure scenario has four)",
+    )
     files = ", ".join(f"{c} -> {FILE_NAMES[c]}" for c in CODECS)
     p.add_argument(
         "--codec",
@@ -78,6 +87,21 @@ def _colour(text: str) -> tuple[float, float, float]:
     return parts[0], parts[1], parts[2]
 
 
+def _gain_steps(text: str) -> tuple[tuple[float, float], ...]:
+    steps = []
+    for item in text.split(","):
+        t, sep, g = item.partition(":")
+        try:
+            steps.append((float(t), float(g)))
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise argparse.ArgumentTypeError(
+                f"expected T:G pairs separated by commas (seconds:gain), got {text!r}"
+            )
+    return tuple(steps)
+
+
 def run(args: argparse.Namespace) -> int:
     overrides: dict[str, Any] = {}
     for field in ("fps", "wingspan_m", "crab_deg", "bank_deg", "pitch_deg", "start_range_m",
@@ -87,6 +111,9 @@ def run(args: argparse.Namespace) -> int:
             overrides[field] = value
     if args.colour is not None:
         overrides["colour_bgr"] = args.colour
+    if args.gain_steps is not None:
+        base = make_scenario(args.scenario, seed=args.seed, **overrides)
+        overrides["sensor"] = dataclasses.replace(base.sensor, gain_steps=args.gain_steps)
     if args.frames is not None and args.frames < 1:
         raise InputError(f"--frames must be >= 1, got {args.frames}")
     spec = video_spec(args.codec, args.bitrate_mbps)

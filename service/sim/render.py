@@ -8,7 +8,7 @@ Per frame (all in float32 grey levels):
    with exact sample-centre coverage (service.sim.raster), box-averaged, blurred by the PSF
    and composited with premultiplied alpha; vertices go through
    service.geometry.pinhole.project_points so the lens distortion is the tracker's model;
-4. vignetting times a slow illumination drift;
+4. vignetting times a slow illumination drift and the camera's gain steps (`gain_at`);
 5. sensor noise: read noise plus shot noise (variance proportional to signal), unit normals
    from a seeded pool at a random offset per frame;
 6. quantisation to uint8 BGR. Codec compression happens in the video writer.
@@ -194,7 +194,8 @@ class Renderer:
         drift = 1.0 + sc.lighting.drift_amplitude * math.sin(
             2 * math.pi * t_s / sc.lighting.drift_period_s + self._drift_phase
         )
-        scene = np.asarray(cv2.multiply(scene, self.prep.vig3, scale=drift), dtype=np.float32)
+        gain = drift * gain_at(sc.sensor.gain_steps, t_s)
+        scene = np.asarray(cv2.multiply(scene, self.prep.vig3, scale=gain), dtype=np.float32)
         self._add_noise(scene, frame)
         # scene >= 0 everywhere (darkest surfaces ~ 20 DN), so |x| rounding == rounding
         return np.asarray(cv2.convertScaleAbs(scene), dtype=np.uint8), truth
@@ -361,6 +362,15 @@ class _Prepared:
     read_var: F32Array
     vig3: F32Array
     sky_rows: tuple[int, int]
+
+
+def gain_at(steps: tuple[tuple[float, float], ...], t_s: float) -> float:
+    """The camera's gain at t_s: that of the last step at or before t_s, 1.0 before any."""
+    gain = 1.0
+    for t0, g in steps:
+        if t_s >= t0:
+            gain = g
+    return gain
 
 
 def _prepare(sc: Scenario, bg: Background, seed: int) -> _Prepared:

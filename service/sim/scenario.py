@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,7 +26,15 @@ from service.errors import InputError
 
 FloatArray = npt.NDArray[np.float64]
 
-SCENARIO_NAMES = ("approach", "departure", "crab", "distractors", "low-contrast", "fhd-approach")
+SCENARIO_NAMES = (
+    "approach",
+    "departure",
+    "crab",
+    "distractors",
+    "low-contrast",
+    "fhd-approach",
+    "exposure",
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,6 +66,10 @@ class Sensor:
     vignetting: float = 0.25
     jitter_px: float = 0.12
     jitter_tau_s: float = 0.7
+    # The camera's gain stepping (auto exposure, or the sun going behind a cloud for a
+    # camera on fixed exposure): (t_s, gain) pairs in time order, the whole image scaled by
+    # gain from t_s on (1.0 before the first); bright sky clips at 255.
+    gain_steps: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -160,6 +173,13 @@ def make_scenario(name: str, seed: int = 0, **overrides: Any) -> Scenario:
             ),
             "sensor": Sensor(read_noise_dn=2.5),
         }
+    elif name == "exposure":
+        # Issue 4's illumination steps: the camera's gain jumps by 12-30 % four times
+        # while the aircraft comes in from 1.2 km (steps at 300-1000 m).
+        base = {
+            "start_range_m": 1200.0,
+            "sensor": Sensor(gain_steps=((8.0, 1.2), (14.0, 0.85), (20.0, 1.1), (26.0, 1.0))),
+        }
     elif name == "fhd-approach":
         base = {"width_px": 1920, "height_px": 1080}
     else:
@@ -193,6 +213,11 @@ def _validate(sc: Scenario) -> None:
         raise InputError(f"colour must be three numbers 0..255 (B,G,R), got {sc.colour_bgr}")
     if abs(sc.crab_deg) > 45:
         raise InputError(f"crab angle must be within +-45 deg, got {sc.crab_deg}")
+    steps = sc.sensor.gain_steps
+    if not all(len(st) == 2 and math.isfinite(st[0]) and 0.05 <= st[1] <= 20.0 for st in steps):
+        raise InputError(f"gain steps must be (t_s, gain) pairs, gain 0.05..20, got {steps}")
+    if any(b[0] <= a[0] for a, b in itertools.pairwise(steps)):
+        raise InputError(f"gain steps must be in increasing time, got {steps}")
 
 
 @dataclass(frozen=True, slots=True)

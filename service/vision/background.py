@@ -296,6 +296,43 @@ def with_local_edge(bg: BackgroundModel, box: BoxXYXY, margin_px: int) -> Backgr
     return replace(bg, local_edge=local, local_edge_box=grown)
 
 
+# The camera's gain (auto exposure, a cloud over the sun on fixed exposure) steps the whole
+# image at once. Sampled every GAIN_GRID_PX pixels (3600 samples at 720p) where neither the
+# background nor the frame is near black or clipped: their median ratio is the step.
+GAIN_GRID_PX = 16
+GAIN_MIN_DN = 16.0
+GAIN_MAX_DN = 250.0
+# Ratios outside this are not a gain step (a black or a garbage frame): left alone.
+GAIN_RATIO_RANGE = (0.5, 2.0)
+
+
+def gain_ratio(image: npt.NDArray[np.uint8], bg: BackgroundModel) -> float:
+    """median(frame / background) over a sparse grid (GAIN_GRID_PX) of the pixels in
+    [GAIN_MIN_DN, GAIN_MAX_DN] in both: how much brighter the frame is than the background
+    (1.0 when the camera's gain has not changed); NaN with fewer than 100 such pixels.
+    image: (H, W) grey or (H, W, 3) BGR, the background's size."""
+    g = GAIN_GRID_PX // 2
+    sample = np.ascontiguousarray(image[g::GAIN_GRID_PX, g::GAIN_GRID_PX])
+    gray = to_gray(sample).astype(np.float32)
+    ref = bg.mean[g::GAIN_GRID_PX, g::GAIN_GRID_PX]
+    ok = (gray >= GAIN_MIN_DN) & (gray <= GAIN_MAX_DN) & (ref >= GAIN_MIN_DN) & (ref <= GAIN_MAX_DN)
+    if int(ok.sum()) < 100:
+        return math.nan
+    return float(np.median(gray[ok] / ref[ok]))
+
+
+def with_gain(bg: BackgroundModel, ratio: float) -> BackgroundModel:
+    """bg as the camera would see it after its gain changed by ratio: the mean and the edge
+    maps (gradients scale with it) times ratio; a new model, bg is not modified."""
+    r = np.float32(ratio)
+    return replace(
+        bg,
+        mean=np.asarray(bg.mean * r, dtype=np.float32),
+        edge=None if bg.edge is None else np.asarray(bg.edge * r, dtype=np.float32),
+        local_edge=None if bg.local_edge is None else np.asarray(bg.local_edge * r, np.float32),
+    )
+
+
 def with_noise(bg: BackgroundModel, measured_sigma: float, weight: float) -> BackgroundModel:
     """Blend a new noise measurement into the model (exponential smoothing with weight)."""
     sigma = (1.0 - weight) * bg.noise_sigma + weight * measured_sigma

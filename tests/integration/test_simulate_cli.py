@@ -228,8 +228,21 @@ def test_attitude_and_colour_options(tmp_path: Path) -> None:
         (["--wingspan-m", "-2"], "wingspan must be a positive number"),
         (["--colour", "1,2"], "expected B,G,R"),
         (["--colour", "0,0,300"], "colour must be three numbers 0..255"),
+        (["--gain-steps", "3-1.2"], "expected T:G pairs"),
+        (["--gain-steps", "3:x"], "expected T:G pairs"),
+        (["--gain-steps", "3:0"], "gain steps must be (t_s, gain) pairs, gain 0.05..20"),
+        (["--gain-steps", "3:1.2,2:1.0"], "gain steps must be in increasing time"),
     ],
-    ids=["crab", "wingspan", "colour-count", "colour-range"],
+    ids=[
+        "crab",
+        "wingspan",
+        "colour-count",
+        "colour-range",
+        "gain-sep",
+        "gain-number",
+        "gain-zero",
+        "gain-order",
+    ],
 )
 def test_bad_options_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str
@@ -239,6 +252,31 @@ def test_bad_options_exit_2(
         == 2
     )
     assert message in capsys.readouterr().err
+
+
+def test_gain_steps_scale_the_whole_image(tmp_path: Path) -> None:
+    # The same run with and without a step at 0.1 s: before it the frames are the same, after
+    # it every unclipped pixel is ~1.2 times as bright.
+    def frames(out: Path, *extra: str) -> list[np.ndarray]:
+        argv = ["simulate", "approach", "--out", str(out), "--seed", "7", "--frames", "6",
+                "--start-range-m", "1000", "--codec", "ffv1", *extra]  # fmt: skip
+        assert main(argv) == 0
+        cap = cv2.VideoCapture(str(out / "video.avi"))
+        got = []
+        while (ok_img := cap.read())[0]:
+            got.append(cv2.cvtColor(ok_img[1], cv2.COLOR_BGR2GRAY).astype(np.float64))
+        cap.release()
+        return got
+
+    plain = frames(tmp_path / "plain")
+    stepped = frames(tmp_path / "step", "--gain-steps", "0.1:1.2")
+    assert len(plain) == len(stepped) == 6
+    assert np.array_equal(plain[0], stepped[0]) and np.array_equal(plain[2], stepped[2])
+    sc = json.loads((tmp_path / "step" / "scenario.json").read_text(encoding="utf-8"))
+    assert sc["scenario"]["sensor"]["gain_steps"] == [[0.1, 1.2]]
+    for a, b in zip(plain[3:], stepped[3:], strict=True):
+        ok = (a > 40) & (b < 250)
+        assert np.median(b[ok] / a[ok]) == pytest.approx(1.2, abs=0.01)
 
 
 def _exit_code(argv: list[str]) -> int:

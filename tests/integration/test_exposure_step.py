@@ -1,0 +1,83 @@
+"""Issue 4's illumination steps: the camera's gain steps by +25 % and then -20 % while the
+simulator's aircraft comes in from 500 m (`simulate --gain-steps`, mp4v). `track` holds the
+track through both, its valid rows within their protection level; the same chain without
+`_follow_gain` (gain_step_frac 0) loses it after each step, so the clip does test it."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calibration.camera_file import load_camera
+from service.adapters.sources import VideoFileSource
+from service.pipeline import ChainConfig, initial_state, step
+
+STEPS_S = (2.0, 4.0)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("exposure") / "run"
+    subprocess.run(
+        [sys.executable, "-m", "service", "simulate", "approach", "--out", str(out), "--seed",
+         "3", "--start-range-m", "500", "--frames", "180", "--gain-steps", "2:1.25,4:0.8"],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    return out
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_track_holds_through_gain_steps(run_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "track.csv"
+    subprocess.run(
+        [sys.executable, "-m", "service", "track", str(run_dir / "video.mp4"), "--camera",
+         str(run_dir / "camera.yaml"), "--wingspan", "8.5", "--out", str(out)],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    rows, truth = _rows(out), _rows(run_dir / "truth.csv")
+    assert len(rows) == len(truth) == 180
+    first = next(i for i, r in enumerate(rows) if r["valid"] == "1")
+    assert first < 30
+    statuses = {r["status"] for r in rows[first:]}
+    assert statuses <= {"confirmed", "coasting"}, statuses
+    assert sum(r["valid"] == "1" for r in rows[first:]) >= 0.9 * (len(rows) - first)
+    for r, t in zip(rows, truth, strict=True):
+        if r["valid"] == "1":
+            err = np.hypot.reduce([float(r[k]) - float(t[k]) for k in ("x_m", "y_m", "z_m")])
+            assert err < float(r["protection_level_m"])
+            assert abs(float(r["range_m"]) - float(t["range_m"])) < 0.02 * float(t["range_m"])
+
+
+def _statuses(run_dir: Path, cfg: ChainConfig) -> list[tuple[float, str, bool]]:
+    state = initial_state(load_camera(run_dir / "camera.yaml"), cfg)
+    got = []
+    with VideoFileSource(str(run_dir / "video.mp4")) as src:
+        while (frame := src.read()) is not None:
+            state, out = step(state, frame)
+            got.append((out.t_s, str(out.status), out.valid))
+    return got
+
+
+def test_without_following_the_gain_the_track_is_lost(run_dir: Path) -> None:
+    cfg = ChainConfig(wingspan_m=8.5)
+    with_gain = _statuses(run_dir, cfg)
+    without = _statuses(run_dir, replace(cfg, gain_step_frac=0.0))
+    for t_step in STEPS_S:
+        after = [s for t, s, _ in without if t_step <= t < t_step + 1.5]
+        assert "lost" in after, (t_step, after)
+        held = [s for t, s, _ in with_gain if t_step <= t < t_step + 1.5]
+        assert "lost" not in held and "searching" not in held, (t_step, held)
+    # Before the first step the two are the same chain.
+    assert [v for t, _, v in with_gain if t < STEPS_S[0]] == [
+        v for t, _, v in without if t < STEPS_S[0]
+    ]
