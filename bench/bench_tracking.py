@@ -122,11 +122,24 @@ def _render(
         codec = old.get("video", {"codec": "mp4v", "bitrate_mbps": None})
         codec_ok = (codec.get("codec"), codec.get("bitrate_mbps")) == (
             video.codec, video.bitrate_mbps)  # fmt: skip
-        if old.get("scenario") == want and frames_ok and codec_ok and video_path(run).is_file():
+        same = _same_scenario(old.get("scenario"), want)
+        if same and frames_ok and codec_ok and video_path(run).is_file():
             return run
     print(f"rendering {name} ({video.codec}) ...", file=sys.stderr)
     simulate_to_dir(sc, run, max_frames=max_frames, video=video)
     return run
+
+
+def _same_scenario(old: Any, want: Any) -> bool:
+    """Whether a scenario.json's scenario is the wanted one. A field added later with an
+    empty default (sensor.gain_steps) is missing from older files, which were rendered
+    without it: missing and empty are the same."""
+    if isinstance(old, dict) and isinstance(want, dict):
+        return all(
+            _same_scenario(old[k], v) if k in old else v in ([], {}, (), None)
+            for k, v in want.items()
+        ) and set(old) <= set(want)
+    return bool(old == want)
 
 
 def _fix_arrays(fixes: list[CameraFix | None], ts: list[float]) -> dict[str, np.ndarray]:
