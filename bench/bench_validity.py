@@ -100,7 +100,10 @@ def _cfg(run: Path, overrides: dict[str, Any] | None = None) -> tuple[Any, pipel
     )
     cfg = pipeline.ChainConfig(wingspan_m=wingspan, integrity=icfg,
                                bearing_floor_px=bt.BEARING_FLOOR_PX)  # fmt: skip
-    return cam, replace(cfg, **(overrides or {}))
+    overrides = dict(overrides or {})
+    monitor = overrides.pop("integrity_overrides", {})
+    cfg = replace(cfg, integrity=replace(cfg.integrity, **monitor))
+    return cam, replace(cfg, **overrides)
 
 
 def _evaluate(
@@ -231,18 +234,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--per-run", action="store_true", help="also print each run's table")
     ap.add_argument(
         "--set", action="append", default=[], metavar="FIELD=VALUE",
-        help="a numeric ChainConfig field for the re-evaluation (not with --rerun's chain)",
+        help="a numeric ChainConfig field for the re-evaluation (not with --rerun's chain); "
+        "integrity.FIELD=VALUE for one of the monitor's (IntegrityConfig)",
     )  # fmt: skip
     args = ap.parse_args(argv)
     overrides: dict[str, Any] = {}
+    monitor: dict[str, float] = {}
     for item in args.set:
         key, _, value = item.partition("=")
-        if key not in pipeline.ChainConfig.__dataclass_fields__:
-            ap.error(f"--set: no ChainConfig field {key!r}")
+        field_name = key.removeprefix("integrity.")
+        fields = (integrity.IntegrityConfig if key.startswith("integrity.")
+                  else pipeline.ChainConfig).__dataclass_fields__  # fmt: skip
+        if field_name not in fields:
+            ap.error(f"--set: no ChainConfig field {key!r} (integrity.FIELD for the monitor's)")
         try:
-            overrides[key] = float(value)
+            number = float(value)
         except ValueError:
             ap.error(f"--set {key}: expected a number, got {value!r}")
+        if key.startswith("integrity."):
+            monitor[field_name] = number
+        else:
+            overrides[key] = number
+    if monitor:
+        overrides["integrity_overrides"] = monitor
     # "own": each scenario's own seed, rendered in WORK/<scenario> (bench_tracking's layout).
     own = args.seeds.strip() == "own"
     seeds: list[int | None] = (
@@ -278,7 +292,8 @@ def main(argv: list[str] | None = None) -> int:
             if args.per_run:
                 print(f"\nseed {label} {name}\n{_band_table(rows)}")
             every += rows
-    extra = "".join(f", {k}={v:g}" for k, v in overrides.items())
+    extra = "".join(f", {k}={v:g}" for k, v in overrides.items() if isinstance(v, float))
+    extra += "".join(f", integrity.{k}={v:g}" for k, v in monitor.items())
     print(f"\ncodec {args.codec}, seeds {args.seeds}, {args.only}{extra}: all runs together")
     print(_band_table(every))
     return 0
