@@ -161,7 +161,10 @@ class ChainConfig:
     max_offset_jump_frac / offset_jump_min_span_px: from offset_jump_min_span_px measured
     span, a span whose fuselage offset lies farther from the median of those recent offsets
     than max_offset_jump_px and max_offset_jump_frac of the span is not measured
-    (`_offset_jumped`; inf = off);
+    (`_offset_jumped`; inf = off); gap_min_s / max_gap_jump_frac: valid also needs the fixes
+    after a gap of more than gap_min_s (a coast) among the recent ones to lie within
+    max_gap_jump_frac of the range of the straight line in time of those before it
+    (`_jumped_across_gap`);
     gain_step_frac: a frame brighter or darker than the background by more than this
     fraction (median ratio over a sparse grid, service.vision.background.gain_ratio) is a
     step of the camera's gain (auto exposure; a cloud over the sun on fixed exposure): the
@@ -292,6 +295,8 @@ class ChainConfig:
     max_offset_jump_px: float = 1.5
     max_offset_jump_frac: float = 0.01
     offset_jump_min_span_px: float = 60.0
+    gap_min_s: float = 0.3
+    max_gap_jump_frac: float = 0.03
     gain_step_frac: float = 0.03
     tracker: TrackStage = field(default_factory=ApproachFilter)
     # The chain requires positive evidence of flight: a still cloud feature whose fixes
@@ -1082,13 +1087,16 @@ def chain_rules_reason(
 ) -> str:
     """The chain's own validity rules beyond the integrity monitor, in order: "ok", or the
     first that fails ("inconsistent": `_consistent`, "not-moving": `_moving`,
-    "unsteady-tips": `_steady_tips`). bench/bench_validity.py tabulates them by band."""
+    "unsteady-tips": `_steady_tips`, "jumped-across-gap": `_jumped_across_gap`).
+    bench/bench_validity.py tabulates them by band."""
     if not _consistent(residuals, cfg):
         return "inconsistent"
     if not _moving(fixes, cfg):
         return "not-moving"
     if not _steady_tips(offsets, cfg):
         return "unsteady-tips"
+    if _jumped_across_gap(fixes, cfg):
+        return "jumped-across-gap"
     return "ok"
 
 
@@ -1217,6 +1225,44 @@ def _moving(fixes: tuple[tuple[float, float, float, float], ...], cfg: ChainConf
     u = v / speed
     sigma = math.sqrt(float(u * u @ var_v))
     return speed - cfg.motion_k * sigma >= cfg.integrity.min_speed_mps
+
+
+def _jumped_across_gap(
+    fixes: tuple[tuple[float, float, float, float], ...], cfg: ChainConfig
+) -> bool:
+    """Whether the fixes after the largest gap (> gap_min_s) among the recent ones lie off
+    the straight line in time of those before it by more than max_gap_jump_frac of the
+    range (the median of their relative residuals), with at least motion_min_fixes fixes
+    before the gap spanning motion_min_span_s.
+
+    Across a coast nothing ties the new fixes to the old ones but the filter's gate, which
+    the coast has widened. Held-out approach seed 9 (mp4v), 340 -> 300 m: after a 0.9 s
+    coast the left tip came back 10-13 px long on a residue of the held background, the
+    filter took the fixes (8-11 % short) and 5 rows were valid 9.7 % short, above their
+    protection level. An approach's range is a straight line in time to ~0.1 % over 3 s, so
+    the fixes before the gap say where the new ones should be."""
+    a = _fix_array(fixes, cfg.motion_min_fixes)
+    if a is None:
+        return False
+    t = a[:, 0]
+    gaps = np.diff(t)
+    if gaps.size == 0:
+        return False
+    k = int(np.argmax(gaps))
+    if not gaps[k] > cfg.gap_min_s:
+        return False
+    before, after = a[: k + 1], a[k + 1 :]
+    if len(before) < cfg.motion_min_fixes or before[-1, 0] - before[0, 0] < cfg.motion_min_span_s:
+        return False
+    r_before = np.linalg.norm(before[:, 1:], axis=1)
+    slope, r0 = line_fit(before[:, 0] - t[0], r_before)
+    if not math.isfinite(slope):
+        return False
+    pred = r0 + slope * (after[:, 0] - t[0])
+    if not np.all(pred > 0.0):
+        return False
+    rel = np.linalg.norm(after[:, 1:], axis=1) / pred - 1.0
+    return abs(median_small(rel)) > cfg.max_gap_jump_frac
 
 
 def _follow_gain(bg: BackgroundModel, frame: Frame, step_frac: float) -> BackgroundModel:

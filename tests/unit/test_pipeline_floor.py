@@ -1,6 +1,7 @@
 """The reported covariance's floors and the chain's validity rules on synthetic fix sequences
 (service.pipeline: fix_scatter_frac, fix_bearing_scatter_rad, _range_floor_frac,
-_bearing_floor_rad, _range_bias_frac, integrity_config, chain_rules_reason)."""
+_bearing_floor_rad, _range_bias_frac, integrity_config, _jumped_across_gap,
+chain_rules_reason)."""
 
 import math
 from typing import Any
@@ -14,6 +15,7 @@ from calibration.camera_file import CameraIntrinsics
 from service.pipeline import (
     ChainConfig,
     _bearing_floor_rad,
+    _jumped_across_gap,
     _range_bias_frac,
     _range_floor_frac,
     chain_rules_reason,
@@ -256,3 +258,33 @@ def test_range_bias_frac_is_the_bias_bound_over_the_predicted_span(range_m: floa
 def test_pl_span_bias_must_be_a_sane_number(bad: float) -> None:
     with pytest.raises(ValueError, match="pl_span_bias_px"):
         ChainConfig(wingspan_m=8.5, pl_span_bias_px=bad)
+
+
+def _with_gap(fixes: Fixes, gap: slice, after_bias: float) -> Fixes:
+    """fixes without those in gap (a coast), the ones after it off in range by after_bias."""
+    out = []
+    for i, (t, x, y, z) in enumerate(fixes):
+        if gap.start <= i < gap.stop:
+            continue
+        k = 1.0 + after_bias if i >= gap.stop else 1.0
+        out.append((t, x * k, y * k, z * k))
+    return tuple(out)
+
+
+@pytest.mark.parametrize(
+    ("bias", "jumped"), [(0.0, False), (0.02, False), (-0.08, True), (0.05, True)]
+)
+def test_fixes_that_come_back_elsewhere_after_a_coast(bias: float, jumped: bool) -> None:
+    # 3 s of fixes at 300 m with 0.5 % noise; a 0.9 s coast, then 0.5 s of fixes.
+    fixes = _with_gap(_approach(300.0, range_noise=0.005), slice(45, 72), bias)
+    assert _jumped_across_gap(fixes, CFG) is jumped
+
+
+def test_no_gap_or_too_little_before_it_is_no_jump() -> None:
+    steady = _approach(300.0, range_noise=0.005)
+    assert not _jumped_across_gap(steady, CFG)
+    biased = tuple((t, 0.9 * x, 0.9 * y, 0.9 * z) for t, x, y, z in steady)
+    assert not _jumped_across_gap(biased, CFG)  # all of them off alike: no gap to judge by
+    short_before = _with_gap(_approach(300.0), slice(3, 80), -0.1)
+    assert not _jumped_across_gap(short_before, CFG)
+    assert not _jumped_across_gap((), CFG)
