@@ -88,6 +88,15 @@ def _record(name: str, run_args: argparse.Namespace, work: Path, video: Any) -> 
     return rec
 
 
+# The monitor's fields the chain sets each frame (pipeline.integrity_config), and what sets
+# them: a --set of the field itself would change nothing.
+CHAIN_SET_INTEGRITY = {
+    "integrity.bearing_floor_rad": "bearing_floor_px / bearing_scatter_k",
+    "integrity.range_floor_frac": "min_span_floor_px / line_span_floor_px / scatter_floor_k",
+    "integrity.range_bias_frac": "pl_span_bias_px",
+}
+
+
 def _cfg(run: Path, overrides: dict[str, Any] | None = None) -> tuple[Any, pipeline.ChainConfig]:
     """The camera, and the chain configuration (with its monitor's) bench_tracking uses
     (rules and floors only: the track stage is not run here)."""
@@ -247,6 +256,8 @@ def main(argv: list[str] | None = None) -> int:
                   else pipeline.ChainConfig).__dataclass_fields__  # fmt: skip
         if field_name not in fields:
             ap.error(f"--set: no ChainConfig field {key!r} (integrity.FIELD for the monitor's)")
+        if key in CHAIN_SET_INTEGRITY:
+            ap.error(f"--set {key}: the chain sets it each frame; set {CHAIN_SET_INTEGRITY[key]}")
         try:
             number = float(value)
         except ValueError:

@@ -161,10 +161,12 @@ class ChainConfig:
     max_offset_jump_frac / offset_jump_min_span_px: from offset_jump_min_span_px measured
     span, a span whose fuselage offset lies farther from the median of those recent offsets
     than max_offset_jump_px and max_offset_jump_frac of the span is not measured
-    (`_offset_jumped`; inf = off); gap_min_s / max_gap_jump_frac: valid also needs the fixes
-    after a gap of more than gap_min_s (a coast) among the recent ones to lie within
-    max_gap_jump_frac of the range of the straight line in time of those before it
-    (`_jumped_across_gap`);
+    (`_offset_jumped`; inf = off); gap_min_s / max_gap_jump_frac: while the recent fixes
+    (motion_window_s) hold the largest gap of more than gap_min_s (a coast) and enough fixes
+    before it, valid also needs the fixes after it to lie within max_gap_jump_frac of the
+    range of the straight line in time of those before it (`_jumped_across_gap`; inf =
+    off). It lapses once the fixes before the gap age out of the window (~2 s after a 1 s
+    coast);
     gain_step_frac: a frame brighter or darker than the background by more than this
     fraction (median ratio over a sparse grid, service.vision.background.gain_ratio) is a
     step of the camera's gain (auto exposure; a cloud over the sun on fixed exposure): the
@@ -232,10 +234,11 @@ class ChainConfig:
     (over the predicted span, times the range) to the protection level and not to the
     reported sigma (`_range_bias_frac`, service.tracking.integrity): a tip run onto a
     cloud's texture makes the fixes of seconds long by 1-2.5 px together (10 deg renders,
-    approach seed 3 at 1.25 km, span 49 px: 3.5 % short for 1.5 s, 5.5 sigma, above the
-    Gaussian protection level on 11 valid rows). 1.0 px: no valid row above it on the
-    seed 1-4 approaches at 10 and 20 deg and the seed-1 six scenarios, both codecs, at a
-    cost of 3-8 % of the valid rows at 20 deg (docs/core.md, session 14);
+    approach seed 3 at 1.25 km, span 49 px: the tips long for 2.5 s, the track 3.5 % short,
+    5.5 sigma, above the Gaussian protection level on 11 valid rows). 1.0 px: no valid row
+    above it on the seed 1-4 approaches at 10 and 20 deg and the seed-1 six scenarios, both
+    codecs, at a cost of 8-9 % of the approaches' valid rows at 20 deg (~2 % of the six
+    scenarios'; docs/core.md, session 14);
     motion_window_s / motion_min_fixes / motion_min_span_s / motion_k: the evidence of motion
     (`_moving`): a straight-line fit over the fixes of the last motion_window_s (at least
     motion_min_fixes of them spanning motion_min_span_s) must show a speed motion_k sigma
@@ -351,6 +354,10 @@ class ChainConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
+        for name in ("gain_step_frac", "gap_min_s", "max_gap_jump_frac"):
+            v = getattr(self, name)
+            if not v >= 0.0:  # NaN too: a NaN would turn the rule off without a word
+                raise ValueError(f"{name} must be >= 0 (inf = off), got {v}")
         for name in ("min_span_floor_px", "scatter_floor_k", "bearing_scatter_k",
                      "residual_median_k", "pl_span_bias_px"):  # fmt: skip
             v = getattr(self, name)
@@ -1240,7 +1247,9 @@ def _jumped_across_gap(
     coast the left tip came back 10-13 px long on a residue of the held background, the
     filter took the fixes (8-11 % short) and 5 rows were valid 9.7 % short, above their
     protection level. An approach's range is a straight line in time to ~0.1 % over 3 s, so
-    the fixes before the gap say where the new ones should be."""
+    the fixes before the gap say where the new ones should be. Only the largest gap is
+    judged; False (not judged) without enough fixes before it, once they have aged out of
+    the window, or on a failed fit: the other rules (`_moving`) then decide."""
     a = _fix_array(fixes, cfg.motion_min_fixes)
     if a is None:
         return False

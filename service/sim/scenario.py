@@ -174,8 +174,9 @@ def make_scenario(name: str, seed: int = 0, **overrides: Any) -> Scenario:
             "sensor": Sensor(read_noise_dn=2.5),
         }
     elif name == "exposure":
-        # Issue 4's illumination steps: the camera's gain jumps by 12-30 % four times
-        # while the aircraft comes in from 1.2 km (steps at 300-1000 m).
+        # Issue 4's illumination steps: the camera's gain steps four times (x1.2, then by
+        # -29 %, +29 % and -9 %) while the aircraft comes in from 1.2 km (at ~960, 780,
+        # 600 and 420 m).
         base = {
             "start_range_m": 1200.0,
             "sensor": Sensor(gain_steps=((8.0, 1.2), (14.0, 0.85), (20.0, 1.1), (26.0, 1.0))),

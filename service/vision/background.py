@@ -322,15 +322,13 @@ def gain_ratio(image: npt.NDArray[np.uint8], bg: BackgroundModel) -> float:
 
 
 def with_gain(bg: BackgroundModel, ratio: float) -> BackgroundModel:
-    """bg as the camera would see it after its gain changed by ratio: the mean and the edge
-    maps (gradients scale with it) times ratio; a new model, bg is not modified."""
-    r = np.float32(ratio)
-    return replace(
-        bg,
-        mean=np.asarray(bg.mean * r, dtype=np.float32),
-        edge=None if bg.edge is None else np.asarray(bg.edge * r, dtype=np.float32),
-        local_edge=None if bg.local_edge is None else np.asarray(bg.local_edge * r, np.float32),
-    )
+    """bg as the camera would see it after its gain changed by ratio: the mean times ratio,
+    clipped at 255 as the camera's bright sky is; the edge maps are dropped (edge_in and
+    with_edge take them again from the new mean where they are read: a step is rare). A
+    new model; bg is not modified."""
+    mean = np.minimum(bg.mean * np.float32(ratio), np.float32(255.0))
+    return replace(bg, mean=np.asarray(mean, dtype=np.float32), edge=None, local_edge=None,
+                   local_edge_box=None)  # fmt: skip
 
 
 def with_noise(bg: BackgroundModel, measured_sigma: float, weight: float) -> BackgroundModel:

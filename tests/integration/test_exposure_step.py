@@ -1,5 +1,6 @@
-"""Issue 4's illumination steps: the camera's gain steps by +25 % and then -20 % while the
-simulator's aircraft comes in from 500 m (`simulate --gain-steps`, mp4v). `track` holds the
+"""Issue 4's illumination steps: the camera's gain goes to x1.25 at 2 s and to x0.8 at 4 s
+(a step of +25 %, then of -36 %) while the simulator's aircraft comes in from 500 m
+(`simulate --gain-steps`, mp4v). `track` holds the
 track through both, its valid rows within their protection level; the same chain without
 `_follow_gain` (gain_step_frac 0) loses it after each step, so the clip does test it."""
 

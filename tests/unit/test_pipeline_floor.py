@@ -3,8 +3,9 @@
 _bearing_floor_rad, _range_bias_frac, integrity_config, _jumped_across_gap,
 chain_rules_reason)."""
 
+import dataclasses
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -283,8 +284,32 @@ def test_fixes_that_come_back_elsewhere_after_a_coast(bias: float, jumped: bool)
 def test_no_gap_or_too_little_before_it_is_no_jump() -> None:
     steady = _approach(300.0, range_noise=0.005)
     assert not _jumped_across_gap(steady, CFG)
-    biased = tuple((t, 0.9 * x, 0.9 * y, 0.9 * z) for t, x, y, z in steady)
-    assert not _jumped_across_gap(biased, CFG)  # all of them off alike: no gap to judge by
+    # A gap, but all the fixes off alike (a span bias common to both sides): no jump.
+    biased = tuple(
+        (t, 0.9 * x, 0.9 * y, 0.9 * z) for t, x, y, z in _with_gap(steady, slice(45, 72), 0.0)
+    )
+    assert not _jumped_across_gap(biased, CFG)
     short_before = _with_gap(_approach(300.0), slice(3, 80), -0.1)
     assert not _jumped_across_gap(short_before, CFG)
     assert not _jumped_across_gap((), CFG)
+
+
+def test_a_jump_across_a_coast_is_the_chains_reason_not_valid() -> None:
+    # Every other rule passes: residuals agree, the fixes move, the fuselage holds still.
+    fixes = _with_gap(_approach(300.0, range_noise=0.002), slice(45, 72), -0.08)
+    t_end = fixes[-1][0]
+    residuals = tuple((t_end - 0.03 * k, 0.0) for k in reversed(range(15)))
+    offsets = tuple((t_end - 0.03 * k, 0.01, 100.0) for k in reversed(range(30)))
+    assert chain_rules_reason(residuals, fixes, offsets, CFG) == "jumped-across-gap"
+    steady = _with_gap(_approach(300.0, range_noise=0.002), slice(45, 72), 0.0)
+    assert chain_rules_reason(residuals, steady, offsets, CFG) == "ok"
+    off = dataclasses.replace(CFG, max_gap_jump_frac=math.inf)
+    assert chain_rules_reason(residuals, fixes, offsets, off) == "ok"
+
+
+@pytest.mark.parametrize("name", ["gain_step_frac", "gap_min_s", "max_gap_jump_frac"])
+def test_the_new_rules_reject_nan_and_negative_settings(name: str) -> None:
+    for bad in (math.nan, -0.1):
+        with pytest.raises(ValueError, match=name):
+            ChainConfig(wingspan_m=8.5, **cast(dict[str, Any], {name: bad}))
+    ChainConfig(wingspan_m=8.5, **cast(dict[str, Any], {name: math.inf}))  # inf: the rule off

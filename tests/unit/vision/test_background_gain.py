@@ -55,14 +55,15 @@ def test_black_or_saturated_frames_have_no_ratio() -> None:
     assert math.isnan(gain_ratio(np.full((H, W), 255, np.uint8), _bg(mean)))
 
 
-def test_with_gain_scales_the_mean_and_the_edges_and_leaves_bg_alone() -> None:
+def test_with_gain_scales_and_clips_the_mean_and_leaves_bg_alone() -> None:
     mean = _sky()
     bg = _bg(mean)
     before = bg.mean.copy()
     out = with_gain(bg, 1.25)
-    assert out.mean == pytest.approx(mean * 1.25, rel=1e-6)
-    assert bg.edge is not None and out.edge is not None
-    assert out.edge == pytest.approx(bg.edge * 1.25, rel=1e-6)
+    assert out.mean == pytest.approx(np.minimum(mean * 1.25, 255.0), rel=1e-6)
+    assert float(out.mean.max()) == 255.0  # the bright sky clips, as the camera's does
+    # The edge maps are taken again from the new mean where they are read.
+    assert out.edge is None and out.local_edge is None
     assert np.array_equal(bg.mean, before) and out.noise_sigma == bg.noise_sigma
 
 
@@ -82,6 +83,11 @@ def test_follow_gain_only_on_a_step() -> None:
     diff = frame.astype(np.float32) - out.mean
     assert float(np.median(np.abs(diff))) < 2.0
     assert float(np.median(np.abs(frame.astype(np.float32) - bg.mean))) > 20.0
+    # A step up on bright sky: the frame clips at 255 and so does the scaled background.
+    bright = _frame(mean, 1.25)
+    up = _follow_gain(bg, _at(bright), step)
+    big = np.abs(bright.astype(np.float32) - up.mean) > 10.0
+    assert float(np.mean(big)) < 0.001
     # A black frame (a dead camera) or a fall to 0.3 is no gain step: left alone.
     assert _follow_gain(bg, _at(np.zeros((H, W), np.uint8)), step) is bg
     assert _follow_gain(bg, _at(_frame(mean, 0.3)), step) is bg
