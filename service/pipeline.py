@@ -409,6 +409,15 @@ class ChainState:
     tip_offsets: tuple[tuple[float, float, float], ...] = ()
 
 
+def with_speed_range(cfg: ChainConfig, speed_range_mps: tuple[float, float]) -> ChainConfig:
+    """cfg whose monitor takes (min, max) m/s as the aircraft's flying speeds: a track
+    confidently outside them, or without evidence of flying faster than min, is not valid
+    (service.tracking.integrity, and the chain's evidence of motion)."""
+    lo, hi = speed_range_mps
+    integrity = replace(cfg.integrity, min_speed_mps=lo, max_speed_mps=hi)
+    return replace(cfg, integrity=integrity)
+
+
 def initial_state(cam: CameraIntrinsics, cfg: ChainConfig) -> ChainState:
     """A chain that has seen nothing: no background, no track."""
     return ChainState(cam, cfg)

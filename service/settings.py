@@ -245,6 +245,16 @@ class ChainSettings(_Section):
             "be shorter than the wingspan",
         ),
     ] = 0.0
+    speed_range_mps: Annotated[
+        tuple[Annotated[float, Field(ge=0, le=300)], Annotated[float, Field(ge=0, le=300)]],
+        Field(
+            description="the aircraft's flying speeds, [min, max] m/s: a track confidently "
+            "outside them, or without evidence of flying faster than min, is not valid. The "
+            "default is any flying object; the aircraft's own (e.g. [20, 45] for one that "
+            "approaches at 30 m/s) also catches a track whose range is scaled by a wrong "
+            "span (docs/core.md, session 14)",
+        ),
+    ] = (8.0, 120.0)
     alert_limit_m: Annotated[
         float,
         Field(
@@ -264,6 +274,16 @@ class ChainSettings(_Section):
             "chain then uses its constant seen fraction)",
         ),
     ] = "auto"
+
+    @model_validator(mode="after")
+    def _check_speed_range(self) -> ChainSettings:
+        lo, hi = self.speed_range_mps
+        if not lo < hi:
+            raise ValueError(
+                f"speed_range_mps must be [min, max] m/s with min < max, "
+                f"got {list(self.speed_range_mps)}"
+            )
+        return self
 
     @model_validator(mode="after")
     def _check_tip_chord(self) -> ChainSettings:

@@ -144,8 +144,9 @@ def open_station(settings: Settings, setup: CameraSetup | None = None) -> Iterat
     if setup is None:
         setup = camera_setup(settings)
     chain = station_chain(
-        setup.wingspan_m, setup.station, settings.chain.fin_arm_m, settings.chain.tip_chord_m
-    )
+        setup.wingspan_m, setup.station, settings.chain.fin_arm_m, settings.chain.tip_chord_m,
+        settings.chain.speed_range_mps,
+    )  # fmt: skip
     # The chain's compiled kernels load in a thread of their own (~0.5-0.8 s once per
     # process; the first run on a machine compiles them, 20-30 s here): until they are in
     # place the chain runs on its OpenCV path, which gives the same values, so the station

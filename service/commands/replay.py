@@ -79,9 +79,13 @@ def chain_from_setup(
     try:
         fin = chain["fin_arm_m"]
         sun = chain["sun_cam"]
+        # Sessions recorded before the speed range was recorded ran with the generic one.
+        speeds = chain.get("speed_range_mps")
+        speed_range = None if speeds is None else (float(speeds[0]), float(speeds[1]))
         cfg = station_chain(
-            wingspan_m, station, None if fin is None else float(fin), float(chain["tip_chord_m"])
-        )
+            wingspan_m, station, None if fin is None else float(fin), float(chain["tip_chord_m"]),
+            speed_range,
+        )  # fmt: skip
         if sun is not None:
             sx, sy, sz = (float(v) for v in sun)
             cfg = replace(cfg, sun_cam=(sx, sy, sz))
@@ -89,7 +93,8 @@ def chain_from_setup(
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(
             f"session {session}: recorded chain setup is malformed ({exc!r}); expected "
-            "fin_arm_m (number or null), tip_chord_m (number), sun_cam (3 numbers or null)"
+            "fin_arm_m (number or null), tip_chord_m (number), sun_cam (3 numbers or null), "
+            "speed_range_mps (2 numbers, optional)"
         ) from exc
 
 

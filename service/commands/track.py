@@ -65,7 +65,7 @@ from calibration.station import camera_up
 from service.adapters.sources import ImageFolderSource, ReadAheadSource, VideoFileSource
 from service.commands.track_sun import VideoSun, add_sun_options, parse_sun, sun_summary
 from service.errors import InputError
-from service.pipeline import ChainConfig, initial_state, step
+from service.pipeline import ChainConfig, initial_state, step, with_speed_range
 from service.tracking.filter import ApproachFilter, smooth_outputs
 from service.tracking.integrity import frame_signature
 from service.tracking.output import TrackOutput
@@ -190,6 +190,14 @@ def register(subparsers: Any) -> None:
         help="aircraft model: wing chord at the tips, which lengthens the seen span when the "
         "aircraft is yawed (default 0: not modelled)",
     )
+    p.add_argument(
+        "--speed-range-mps",
+        default=None,
+        metavar="MIN,MAX",
+        help="the aircraft's flying speeds in m/s: a track confidently outside them, or "
+        "without evidence of flying faster than MIN, is not valid (default 8,120: any flying "
+        "object; e.g. 20,45 for an aircraft that approaches at 30 m/s)",
+    )
     add_sun_options(p)
     p.add_argument("--no-progress", action="store_true", help="never show the progress bar")
     p.set_defaults(func=run)
@@ -224,6 +232,20 @@ def parse_aircraft(
                 f"({wingspan_m:g}), got {tip_chord!r}"
             )
     return fin_arm_m, tip_chord_m
+
+
+def parse_speed_range(text: str | None) -> tuple[float, float] | None:
+    """(min, max) m/s from --speed-range-mps MIN,MAX, None without it; InputError naming
+    the option when it is not two numbers with 0 <= MIN < MAX <= 300."""
+    if text is None:
+        return None
+    parts = text.split(",")
+    lo, hi = (_number(parts[0]), _number(parts[1])) if len(parts) == 2 else (math.nan, math.nan)
+    if not 0.0 <= lo < hi <= 300.0:
+        raise InputError(
+            f"--speed-range-mps must be MIN,MAX in m/s with 0 <= MIN < MAX <= 300, got {text!r}"
+        )
+    return lo, hi
 
 
 def _number(text: str) -> float:
@@ -288,11 +310,14 @@ def run(args: argparse.Namespace) -> int:
     if search_every < 1:
         raise InputError(f"--search-every must be a whole number >= 1, got {search_every}")
     fin_arm_m, tip_chord_m = parse_aircraft(args.fin_arm_m, args.tip_chord_m, wingspan_m)
+    speed_range = parse_speed_range(args.speed_range_mps)
     sun = parse_sun(args)
     cfg = ChainConfig(
         wingspan_m=wingspan_m, search_every=search_every, fin_arm_m=fin_arm_m,
         tip_chord_m=tip_chord_m, sun_cam=None if sun is None else sun.current.sun_cam,
     )  # fmt: skip
+    if speed_range is not None:
+        cfg = with_speed_range(cfg, speed_range)
     if sun is not None:
         # --station gives the surveyed pose: the filter's vertical from it (a level camera's
         # otherwise), as for the sun.

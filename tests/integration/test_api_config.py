@@ -47,6 +47,8 @@ def test_default_config_validates(tmp_path: Path, capsys: pytest.CaptureFixture[
         ("chain:\n  wingspan_m: -3\n", ["chain.wingspan_m", "0.1"]),
         ("chain:\n  fin_arm_m: -1\n", ["chain.fin_arm_m", "0"]),
         ("chain:\n  wingspan_m: 8\n  tip_chord_m: 9\n", ["tip_chord_m", "wingspan_m"]),
+        ("chain:\n  speed_range_mps: [40, 20]\n", ["speed_range_mps", "min < max"]),
+        ("chain:\n  speed_range_mps: [10, 900]\n", ["chain.speed_range_mps", "300"]),
         ("camera:\n  sim_start_range_m: 5\n", ["camera.sim_start_range_m", "50"]),
         ("recorder:\n  end_after_s: 1e9\n", ["recorder.end_after_s", "600"]),
         ("mavlink:\n  urls: [ftp://x]\n", ["mavlink.urls", "udpout:HOST:PORT"]),
@@ -63,6 +65,8 @@ def test_default_config_validates(tmp_path: Path, capsys: pytest.CaptureFixture[
         "wingspan",
         "fin_arm",
         "tip_chord",
+        "speed_order",
+        "speed_bound",
         "sim_start",
         "end_after",
         "url",
@@ -214,3 +218,10 @@ def test_aircraft_model_reaches_the_station_chain(tmp_path: Path) -> None:
     assert chain.fin_arm_m == 3.83 and chain.tip_chord_m == 0.9
     with open_station(load_settings(_write(tmp_path, "recorder:\n  enabled: false\n"))) as parts:
         assert parts.runtime.chain.fin_arm_m is None and parts.runtime.chain.tip_chord_m == 0.0
+        generic = parts.runtime.chain.integrity
+        assert (generic.min_speed_mps, generic.max_speed_mps) == (8.0, 120.0)
+    speeds = _write(tmp_path, "chain:\n  speed_range_mps: [20, 45]\nrecorder:\n  enabled: false\n")
+    with open_station(load_settings(speeds)) as parts:
+        monitor = parts.runtime.chain.integrity
+    assert (monitor.min_speed_mps, monitor.max_speed_mps) == (20.0, 45.0)
+    assert monitor.flight_evidence  # the rest of the chain's monitor is kept

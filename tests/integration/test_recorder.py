@@ -32,7 +32,7 @@ from service.commands.replay import chain_from_setup
 from service.errors import InputError
 from service.frame import Frame
 from service.guidance.compute import guidance_from_track
-from service.pipeline import ChainConfig
+from service.pipeline import ChainConfig, with_speed_range
 from service.runtime import setup_json, station_chain
 from service.settings import default_station
 from service.tracking.filter import ApproachFilter
@@ -248,6 +248,11 @@ def test_replay_rebuilds_the_chain_the_station_recorded(tmp_path: Path) -> None:
     assert isinstance(chain.tracker, ApproachFilter)
     assert chain.tracker.up_cam == pytest.approx(tuple(camera_up(station.camera_pose)))
     assert chain != ChainConfig(wingspan_m=8.5)
+    # The aircraft's flying speeds come back too.
+    fast = with_speed_range(live, (20.0, 45.0))
+    with Recorder(db) as rec:
+        sid = rec.start_session("approach", "test", setup_json(station, CAM, fast))
+    assert chain_from_setup(RecordingReader(db).setup(sid), station, 8.5, sid)[0] == fast
 
 
 def test_replay_of_an_old_or_malformed_chain_setup(tmp_path: Path) -> None:

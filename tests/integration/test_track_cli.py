@@ -197,8 +197,25 @@ def test_aircraft_model_options(clip: tuple[Path, Path], tmp_path: Path) -> None
         ("--fin-arm-m", "long", "--fin-arm-m must be a positive number"),
         ("--tip-chord-m", "9", "--tip-chord-m must be a number of metres from 0 up to"),
         ("--tip-chord-m", "nan", "--tip-chord-m must be a number of metres from 0 up to"),
+        ("--speed-range-mps", "45,20", "--speed-range-mps must be MIN,MAX"),
+        ("--speed-range-mps", "20", "--speed-range-mps must be MIN,MAX"),
+        ("--speed-range-mps", "a,b", "--speed-range-mps must be MIN,MAX"),
+        ("--speed-range-mps", "10,1000", "--speed-range-mps must be MIN,MAX"),
     ):
         bad = _run(*args, opt, value)
         assert bad.returncode == 2, (opt, value)
         lines = [ln for ln in bad.stderr.strip().splitlines() if ln.startswith("runway-tracker")]
         assert len(lines) == 1 and needle in lines[0], bad.stderr
+
+
+def test_speed_range_option(clip: tuple[Path, Path], tmp_path: Path) -> None:
+    # The clip's aircraft flies at ~30 m/s: within 20,45 it is tracked as without the
+    # option; with 50,100 no row is valid (its speed is confidently below 50).
+    video, cam = clip
+    base = (str(video), "--camera", str(cam), "--wingspan", "8.5")
+    plain, within, outside = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "c.csv"
+    assert _run(*base, "--out", str(plain)).returncode == 0
+    assert _run(*base, "--out", str(within), "--speed-range-mps", "20,45").returncode == 0
+    assert _run(*base, "--out", str(outside), "--speed-range-mps", "50,100").returncode == 0
+    n_valid = [sum(r["valid"] == "1" for r in _rows(p)) for p in (plain, within, outside)]
+    assert n_valid[0] >= N // 2 and n_valid[1] == n_valid[0] and n_valid[2] == 0, n_valid
