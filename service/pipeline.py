@@ -1340,12 +1340,15 @@ def _range_bias_frac(state: ChainState, track: TrackState | None) -> float:
     """The protection level's bias bound as a fraction of the range: pl_span_bias_px over
     the span the track predicts (dR / R = d(span) / span; at least 1 px of span). 0 without
     a track in front of the camera."""
-    cfg = state.cfg
     if track is None or not track.x[2] > 1.0:
         return 0.0
+    return state.cfg.pl_span_bias_px / _track_span_px(state, track)
+
+
+def _track_span_px(state: ChainState, track: TrackState) -> float:
+    """The span (pixels, at least 1) that the track's range predicts."""
     range_m = float(np.linalg.norm(track.x[:3]))
-    span_px = max(math.sqrt(state.cam.fx * state.cam.fy) * cfg.wingspan_m / range_m, 1.0)
-    return cfg.pl_span_bias_px / span_px
+    return max(math.sqrt(state.cam.fx * state.cam.fy) * state.cfg.wingspan_m / range_m, 1.0)
 
 
 def _range_floor_frac(
@@ -1389,8 +1392,7 @@ def _range_floor_frac(
     if track is None or not track.x[2] > 1.0:
         return 0.0
     range_m = float(np.linalg.norm(track.x[:3]))
-    span_px = math.sqrt(state.cam.fx * state.cam.fy) * cfg.wingspan_m / range_m
-    span_px = max(span_px, 1.0)
+    span_px = _track_span_px(state, track)
     line = span_px < cfg.line_span_px
     u = track.x[:3] / range_m
     var_f = max(float(u @ track.p[:3, :3] @ u), 0.0) / range_m**2
