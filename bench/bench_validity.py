@@ -97,9 +97,12 @@ CHAIN_SET_INTEGRITY = {
 }
 
 
-def _cfg(run: Path, overrides: dict[str, Any] | None = None) -> tuple[Any, pipeline.ChainConfig]:
+def _cfg(
+    run: Path, overrides: dict[str, Any] | None = None, monitor: dict[str, Any] | None = None
+) -> tuple[Any, pipeline.ChainConfig]:
     """The camera, and the chain configuration (with its monitor's) bench_tracking uses
-    (rules and floors only: the track stage is not run here)."""
+    (rules and floors only: the track stage is not run here), with overrides of ChainConfig
+    fields and monitor ones of IntegrityConfig fields."""
     cam = load_camera(run / "camera.yaml")
     wingspan = float(json.loads((run / "scenario.json").read_text(encoding="utf-8"))["scenario"]
                      ["wingspan_m"])  # fmt: skip
@@ -109,17 +112,18 @@ def _cfg(run: Path, overrides: dict[str, Any] | None = None) -> tuple[Any, pipel
     )
     cfg = pipeline.ChainConfig(wingspan_m=wingspan, integrity=icfg,
                                bearing_floor_px=bt.BEARING_FLOOR_PX)  # fmt: skip
-    overrides = dict(overrides or {})
-    monitor = overrides.pop("integrity_overrides", {})
-    cfg = replace(cfg, integrity=replace(cfg.integrity, **monitor))
-    return cam, replace(cfg, **overrides)
+    cfg = replace(cfg, integrity=replace(cfg.integrity, **(monitor or {})))
+    return cam, replace(cfg, **(overrides or {}))
 
 
 def _evaluate(
-    run: Path, rec: list[FrameDiag], overrides: dict[str, Any] | None = None
+    run: Path,
+    rec: list[FrameDiag],
+    overrides: dict[str, Any] | None = None,
+    monitor: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """Per frame: truth, reason ("ok" = valid), and for valid frames the errors."""
-    cam, cfg = _cfg(run, overrides)
+    cam, cfg = _cfg(run, overrides, monitor)
     truth = bt._truth_csv(run)
     rows = []
     for i, d in enumerate(rec[: len(truth.range_m)]):
@@ -266,8 +270,6 @@ def main(argv: list[str] | None = None) -> int:
             monitor[field_name] = number
         else:
             overrides[key] = number
-    if monitor:
-        overrides["integrity_overrides"] = monitor
     # "own": each scenario's own seed, rendered in WORK/<scenario> (bench_tracking's layout).
     own = args.seeds.strip() == "own"
     seeds: list[int | None] = (
@@ -295,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 with diag.open("rb") as fh:
                     rec = pickle.load(fh)  # our own record
-            rows = _evaluate(work / name, rec, overrides)
+            rows = _evaluate(work / name, rec, overrides, monitor)
             changed = sum(r["recorded_valid"] != (r["reason"] == "ok") for r in rows)
             label = "own" if seed is None else str(seed)
             print(f"seed {label} {name}: {len(rows)} frames, {changed} differ in valid from the "
@@ -303,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.per_run:
                 print(f"\nseed {label} {name}\n{_band_table(rows)}")
             every += rows
-    extra = "".join(f", {k}={v:g}" for k, v in overrides.items() if isinstance(v, float))
+    extra = "".join(f", {k}={v:g}" for k, v in overrides.items())
     extra += "".join(f", integrity.{k}={v:g}" for k, v in monitor.items())
     print(f"\ncodec {args.codec}, seeds {args.seeds}, {args.only}{extra}: all runs together")
     print(_band_table(every))
