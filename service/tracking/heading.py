@@ -81,6 +81,15 @@ FIN_CONTRAST_FRAC = 0.12
 # FIN_MAX_YAW_RAD: no aircraft lands crabbed by more than ~35 deg.
 FIN_MIN_SPAN_PX = 40.0
 FIN_MAX_YAW_RAD = 0.6
+# yaw_from_fin looks for the fin up to this height above the wing line (fraction of the
+# span). The fin top of a light aircraft or UAV stands at most ~0.15 span above its wing
+# (high wing ~0.06, low wing ~0.13; the simulator's 0.06-0.10 in the chain's silhouette).
+# A peak whose column of silhouette pixels reaches it, or runs into the patch's top edge,
+# is not a fin but something that goes on above the aircraft, and gives no reading
+# (session 15, held-out approach seed 9: a stale background patch joined to the fuselage,
+# 0.26-0.37 span tall beside it, read as a 24-32 deg crab; the filter applied it and valid
+# rows were 8-9 % short while every fix was within 1 %).
+FIN_MAX_HEIGHT_FRAC = 0.2
 
 
 # The span model with the two tips apart (bench/bench_tip_chord.py: noiseless renders of the
@@ -346,7 +355,9 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
     |diff| along the wing line: faint residue of clouds drifting behind the aircraft is
     not part of it; in the connected components that lie on the wing line, within 0.3 span
     of the midpoint): the column of greatest prominence over the profile 6 % of the span to
-    either side (a prop disc or canopy is a broad dome).
+    either side (a prop disc or canopy is a broad dome), up to FIN_MAX_HEIGHT_FRAC of the
+    span above the wing line: a peak whose column reaches that, or the patch's top edge,
+    goes on above the aircraft and is no fin (None).
     diff: (h, w) difference image (frame - background), origin_xy its top-left pixel;
     tips_uv: (2, 2) pixel tips. None when the silhouette does not show a fin.
     """
@@ -382,7 +393,9 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
         return None
     ours = np.isin(lab, wing_labels)
     s, h = s[ours], h[ours]
-    keep = (np.abs(s) < 0.3 * span) & (h > -0.1 * span) & (h < 0.35 * span)
+    ceiling = FIN_MAX_HEIGHT_FRAC * span
+    inside = (np.abs(s) < 0.3 * span) & (h > -0.1 * span)
+    keep = inside & (h < ceiling)
     if int(keep.sum()) < 3:
         return None
     # Height profile of the silhouette along the wing line, 1 px bins.
@@ -396,6 +409,14 @@ def yaw_from_fin(  # noqa: PLR0917 - the image patch and the aircraft's geometry
     prom = prof - 0.5 * (pad[:n_bins] + pad[2 * w :])
     j = int(np.argmax(prom))
     if not (prom[j] > max(0.03 * span, 1.5) and prof[j] > 0.05 * span):
+        return None
+    # The peak's column must end below the window's top (FIN_MAX_HEIGHT_FRAC), and below
+    # the patch's own top edge: else it is not known to end there, and is no fin.
+    s_j = j + 0.5 - 0.3 * span
+    col = inside & (np.abs(s - s_j) <= 1.5)
+    # h of the patch's top row (v = 0) above the peak: mid + s_j e + h up has v = 0.
+    edge_h = (mid[1] + s_j * e[1]) / -up[1] if up[1] < 0.0 else math.inf
+    if np.any(h[col] >= min(ceiling, edge_h - 1.0)):
         return None
     lo, hi = max(0, j - w), min(n_bins, j + w + 1)
     near = np.arange(lo, hi)

@@ -97,12 +97,30 @@ def test_faint_cloud_residue_beside_the_fin_does_not_move_it() -> None:
     # the noise) rises above the wing on the other side: only pixels with a fraction of the
     # aircraft's own contrast form the silhouette.
     diff, tips = _silhouette(18.0)
-    cv2.rectangle(diff, (132, 90), (138, 131), 4.0, -1)
+    cv2.rectangle(diff, (132, 105), (138, 131), 4.0, -1)
     got = yaw_from_fin(diff, (0, 0), tips, 0.5, B_M, ARM_M)
     assert got is not None
     assert math.degrees(got.yaw_rel_los_rad) == pytest.approx(18.0, abs=1.0)
     blind = yaw_from_fin(diff, (0, 0), tips, 0.5, B_M, ARM_M, contrast_frac=0.0)
     assert blind is not None and abs(math.degrees(blind.yaw_rel_los_rad) - 18.0) > 3.0
+
+
+def test_a_column_running_on_above_the_aircraft_is_no_fin() -> None:
+    # The edge of a stale background patch, as dark as the aircraft, joined to the wing
+    # beside the fuselage and running up out of the fin's window (held-out approach seed 9,
+    # session 15: read as a 26-32 deg crab). It is the narrowest, tallest peak, so without
+    # the ceiling it would be taken for the fin; with it, no reading.
+    diff, tips = _silhouette(0.0)
+    cv2.line(diff, (185, 130), (185, 20), 40.0, 2)
+    assert yaw_from_fin(diff, (0, 0), tips, 2.0, B_M, ARM_M) is None
+    # A shorter column cut by the top of the patch: it is not known to end, no reading.
+    cut, _ = _silhouette(0.0)
+    cv2.line(cut, (185, 130), (185, 110), 40.0, 2)
+    assert yaw_from_fin(cut[110:, :], (0, 110), tips, 2.0, B_M, ARM_M) is None
+    # The same column ending within the window and inside the patch is a fin (one that
+    # says 20 deg or so).
+    got = yaw_from_fin(cut, (0, 0), tips, 2.0, B_M, ARM_M)
+    assert got is not None and math.degrees(got.yaw_rel_los_rad) > 10.0
 
 
 def test_tip_chord_in_the_span_is_allowed_for() -> None:
