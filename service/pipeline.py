@@ -42,6 +42,7 @@ from service.tracking.bearing_hold import (
 )
 from service.tracking.filter import ApproachFilter
 from service.tracking.heading import (
+    FIN_MIN_SPAN_PX,
     TIP_FAR_SEEN,
     TIP_NEAR_SHADED,
     TIP_NEAR_SUN_SLOPE,
@@ -248,6 +249,10 @@ class ChainConfig:
     2.5 km, median 1.6 on the cloud features the chain had measured); max_fuselage_offset:
     and the peak lies within this fraction of the span of the tips' midpoint (measured
     <= 0.074 in a 20 deg crab; a larger crab needs a larger value);
+    max_fuselage_offset_level / level_crab_rad: with the fin cue configured (fin_arm_m), from
+    FIN_MIN_SPAN_PX of span, while neither this frame's fin yaw nor the track's image crab
+    reaches level_crab_rad, the fuselage must lie within max_fuselage_offset_level instead
+    (_fuselage_offset_limit);
     bearing_hold_span_px / bearing_hold_s / bearing_min_snr / bearing_sigma_px: while
     tracking below bearing_hold_span_px predicted span (0 = off), a frame whose span is not
     measured gives a bearing-only fix on the fuselage blob found near the prediction
@@ -338,6 +343,8 @@ class ChainConfig:
     motion_k: float = 2.0
     min_fuselage_ratio: float = 2.5
     max_fuselage_offset: float = 0.1
+    max_fuselage_offset_level: float = 0.05
+    level_crab_rad: float = math.radians(15.0)
     bearing_hold_span_px: float = 28.0
     bearing_hold_s: float = 3.0
     bearing_min_snr: float = 6.0
@@ -351,6 +358,10 @@ class ChainConfig:
         if not (math.isfinite(self.tip_corner_blur_px) and self.tip_corner_blur_px >= 0.0):
             raise ValueError(f"tip_corner_blur_px must be >= 0, got {self.tip_corner_blur_px}")
         for name in ("tip_chord_seen", "tip_chord_seen_sigma", "tip_chord_lit_sigma"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+                raise ValueError(f"{name} must be in [0, 1], got {v}")
+        for name in ("max_fuselage_offset", "max_fuselage_offset_level", "level_crab_rad"):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
@@ -738,7 +749,17 @@ def _measure_span(  # noqa: PLR0917 - _measure's inputs
         # short of a wing cut by compression): not this frame's measurement of the aircraft.
         return target, None, noise, None
     peak = fuselage_peak(diff, (x0, y0), meas.tips_uv, sigma)
-    if peak.ratio < cfg.min_fuselage_ratio or abs(peak.offset_frac) > cfg.max_fuselage_offset:
+    yaw = None
+    if cfg.fin_arm_m is not None:
+        # The range for the perspective of the fin cue: the span's, unyawed (a few % off
+        # in a crab, which moves the yaw by a few hundredths of a degree).
+        range_m = math.sqrt(state.cam.fx * state.cam.fy) * cfg.wingspan_m / max(meas.span_px, 1.0)
+        yaw = yaw_from_fin(
+            diff, (x0, y0), meas.tips_uv, sigma, cfg.wingspan_m, cfg.fin_arm_m,
+            tip_chord_seen_m=cfg.tip_chord_seen_m, range_m=range_m,
+        )  # fmt: skip
+    limit = _fuselage_offset_limit(state, meas.span_px, yaw)
+    if peak.ratio < cfg.min_fuselage_ratio or abs(peak.offset_frac) > limit:
         # A uniform line (a cloud edge): no fuselage stands out between the tips; or the
         # fuselage is far off their midpoint: a tip ran along something beside the wing.
         return target, None, noise, None
@@ -752,17 +773,33 @@ def _measure_span(  # noqa: PLR0917 - _measure's inputs
         return target, None, noise, None
     # The white-noise model misses what compression and mast shake add frame to frame.
     sigma_span = math.hypot(meas.sigma_span_px, cfg.span_noise_floor_px)
-    yaw = None
-    if cfg.fin_arm_m is not None:
-        # The range for the perspective of the fin cue: the span's, unyawed (a few % off
-        # in a crab, which moves the yaw by a few hundredths of a degree).
-        range_m = math.sqrt(state.cam.fx * state.cam.fy) * cfg.wingspan_m / max(meas.span_px, 1.0)
-        yaw = yaw_from_fin(
-            diff, (x0, y0), meas.tips_uv, sigma, cfg.wingspan_m, cfg.fin_arm_m,
-            tip_chord_seen_m=cfg.tip_chord_seen_m, range_m=range_m,
-        )  # fmt: skip
     meas = replace(meas, sigma_span_px=sigma_span, fuselage_offset_frac=peak.offset_frac)
     return target, meas, noise, yaw
+
+
+def _fuselage_offset_limit(state: ChainState, span_px: float, yaw: ImageYaw | None) -> float:
+    """How far (fraction of the span) the fuselage may stand off the tips' midpoint.
+
+    In a crab the fuselage stands off it (up to 0.074-0.095 of the span in the bench's 20 deg
+    crab), so cfg.max_fuselage_offset (0.1). Without a crab the fuselage of a measurement
+    whose tips are both on the wing is within 0.045-0.054 of the span (99th percentile
+    0.03-0.05 on the approach seeds 1-12 and the straight scenarios), while one tip run
+    onto a residue beside the wing puts it 0.04-0.09 off (session 15: 74-86 % of the spans
+    more than 6 % long on held-out seeds 8 and 9 are beyond 0.05). So, when the fin cue is
+    configured and shows no crab (neither this frame's fin yaw nor the track's image crab
+    reaches cfg.level_crab_rad), from FIN_MIN_SPAN_PX the limit is
+    cfg.max_fuselage_offset_level. Without the fin cue a crab cannot be told from a latched
+    tip, and the wide limit stays."""
+    cfg = state.cfg
+    if cfg.fin_arm_m is None or span_px < FIN_MIN_SPAN_PX:
+        return cfg.max_fuselage_offset
+    psi = abs(yaw.yaw_rel_los_rad) if yaw is not None else 0.0
+    crab = getattr(state.track, "crab_rad", None)
+    if crab is not None and math.isfinite(crab):
+        psi = max(psi, abs(float(crab)))
+    if psi >= cfg.level_crab_rad:
+        return cfg.max_fuselage_offset
+    return min(cfg.max_fuselage_offset, cfg.max_fuselage_offset_level)
 
 
 def _with_chord(

@@ -1,7 +1,8 @@
 """The steady-tips rule of `valid` (service.pipeline._steady_tips): a tip latched on
 something that stays put in the image while the aircraft moves makes the fuselage drift
 between the tips; a rigid aircraft's fuselage holds its place. And the per-frame refusal of
-a span whose fuselage offset jumps from the recent ones (service.pipeline._offset_jumped)."""
+a span whose fuselage offset jumps from the recent ones (service.pipeline._offset_jumped),
+and the fuselage's offset limit without a crab (_fuselage_offset_limit)."""
 
 import dataclasses
 
@@ -10,12 +11,15 @@ import numpy as np
 from calibration.camera_file import CameraIntrinsics
 from service.pipeline import (
     ChainConfig,
+    _fuselage_offset_limit,
     _offset_jumped,
     _recent_offsets,
     _steady_tips,
     initial_state,
 )
-from service.tracking.output import WingspanMeasurement
+from service.tracking.filter import FilterTrack
+from service.tracking.heading import ImageYaw
+from service.tracking.output import TrackStatus, WingspanMeasurement
 
 CFG = ChainConfig(wingspan_m=8.5)
 FPS = 30.0
@@ -103,3 +107,28 @@ def test_an_offset_jump_is_judged_against_the_span_and_needs_a_history() -> None
     assert not _offset_jumped(near[: CFG.offset_min_fixes - 1], 3.0 / 240.0, 240.0, CFG)
     off = dataclasses.replace(CFG, max_offset_jump_px=float("inf"))
     assert not _offset_jumped(near, 30.0 / 240.0, 240.0, off)
+
+
+def test_the_fuselage_offset_limit_is_narrow_without_a_crab() -> None:
+    # Session 15: one tip run onto a residue beside the wing puts the fuselage 0.04-0.09 of
+    # the span off the tips' midpoint, a crab up to ~0.095 (the bench's 20 deg crab). With
+    # the fin cue configured and no crab in sight the limit is the narrow level.
+    cam = CameraIntrinsics.from_fov(1280, 720, 20.0)
+    fin = dataclasses.replace(CFG, fin_arm_m=3.83)
+    state = initial_state(cam, fin)
+    assert _fuselage_offset_limit(state, 80.0, None) == fin.max_fuselage_offset_level
+    small = ImageYaw(np.radians(5.0), 0.01, 1.0, 3)
+    big = ImageYaw(np.radians(-20.0), 0.01, -9.0, 3)
+    assert _fuselage_offset_limit(state, 80.0, small) == fin.max_fuselage_offset_level
+    assert _fuselage_offset_limit(state, 80.0, big) == fin.max_fuselage_offset
+    # The track's image crab counts too, when this frame shows no fin.
+    crabbed = FilterTrack(np.zeros(6), np.eye(6), 0.0, TrackStatus.CONFIRMED, 9, 0, 0.0,
+                          crab_rad=np.radians(18.0))  # fmt: skip
+    assert (
+        _fuselage_offset_limit(dataclasses.replace(state, track=crabbed), 80.0, None)
+        == fin.max_fuselage_offset
+    )
+    # A far span (no fin cue there) and a chain without the fin cue keep the wide limit.
+    assert _fuselage_offset_limit(state, 30.0, None) == fin.max_fuselage_offset
+    plain = initial_state(cam, CFG)
+    assert _fuselage_offset_limit(plain, 80.0, None) == CFG.max_fuselage_offset
