@@ -782,10 +782,10 @@ def _fuselage_offset_limit(state: ChainState, span_px: float, yaw: ImageYaw | No
 
     In a crab the fuselage stands off it (up to 0.074-0.095 of the span in the bench's 20 deg
     crab), so cfg.max_fuselage_offset (0.1). Without a crab the fuselage of a measurement
-    whose tips are both on the wing is within 0.045-0.054 of the span (99th percentile
-    0.03-0.05 on the approach seeds 1-12 and the straight scenarios), while one tip run
-    onto a residue beside the wing puts it 0.04-0.09 off (session 15: 74-86 % of the spans
-    more than 6 % long on held-out seeds 8 and 9 are beyond 0.05). So, when the fin cue is
+    whose tips are both on the wing is within 0.034-0.051 of the span in 99 % of spans on
+    each approach seed 1-12 (docs/core.md, session 15), while one tip run onto a residue
+    beside the wing puts it 0.04-0.09 off (74-86 % of the spans more than 6 % long on
+    held-out seeds 8 and 9 are beyond 0.05). So, when the fin cue is
     configured and shows no crab (neither this frame's fin yaw nor the track's image crab
     reaches cfg.level_crab_rad), from FIN_MIN_SPAN_PX the limit is
     cfg.max_fuselage_offset_level. Without the fin cue a crab cannot be told from a latched
