@@ -357,11 +357,9 @@ class ChainConfig:
             raise ValueError(f"tip_chord_m must be in [0, wingspan_m), got {self.tip_chord_m}")
         if not (math.isfinite(self.tip_corner_blur_px) and self.tip_corner_blur_px >= 0.0):
             raise ValueError(f"tip_corner_blur_px must be >= 0, got {self.tip_corner_blur_px}")
-        for name in ("tip_chord_seen", "tip_chord_seen_sigma", "tip_chord_lit_sigma"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
-                raise ValueError(f"{name} must be in [0, 1], got {v}")
-        for name in ("max_fuselage_offset", "max_fuselage_offset_level", "level_crab_rad"):
+        unit = ("tip_chord_seen", "tip_chord_seen_sigma", "tip_chord_lit_sigma",
+                "max_fuselage_offset", "max_fuselage_offset_level", "level_crab_rad")  # fmt: skip
+        for name in unit:
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
@@ -749,6 +747,9 @@ def _measure_span(  # noqa: PLR0917 - _measure's inputs
         # short of a wing cut by compression): not this frame's measurement of the aircraft.
         return target, None, noise, None
     peak = fuselage_peak(diff, (x0, y0), meas.tips_uv, sigma)
+    if peak.ratio < cfg.min_fuselage_ratio:
+        # A uniform line (a cloud edge): no fuselage stands out between the tips.
+        return target, None, noise, None
     yaw = None
     if cfg.fin_arm_m is not None:
         # The range for the perspective of the fin cue: the span's, unyawed (a few % off
@@ -758,10 +759,9 @@ def _measure_span(  # noqa: PLR0917 - _measure's inputs
             diff, (x0, y0), meas.tips_uv, sigma, cfg.wingspan_m, cfg.fin_arm_m,
             tip_chord_seen_m=cfg.tip_chord_seen_m, range_m=range_m,
         )  # fmt: skip
-    limit = _fuselage_offset_limit(state, meas.span_px, yaw)
-    if peak.ratio < cfg.min_fuselage_ratio or abs(peak.offset_frac) > limit:
-        # A uniform line (a cloud edge): no fuselage stands out between the tips; or the
-        # fuselage is far off their midpoint: a tip ran along something beside the wing.
+    if abs(peak.offset_frac) > _fuselage_offset_limit(state, meas.span_px, yaw):
+        # The fuselage is far off the tips' midpoint: a tip ran along something beside the
+        # wing.
         return target, None, noise, None
     if _offset_jumped(state.tip_offsets, peak.offset_frac, meas.span_px, cfg):
         # One tip latched onto something that stays put in the image (_offset_jumped).
