@@ -249,10 +249,10 @@ class ChainConfig:
     2.5 km, median 1.6 on the cloud features the chain had measured); max_fuselage_offset:
     and the peak lies within this fraction of the span of the tips' midpoint (measured
     <= 0.074 in a 20 deg crab; a larger crab needs a larger value);
-    max_fuselage_offset_level / level_crab_rad: with the fin cue configured (fin_arm_m), from
-    FIN_MIN_SPAN_PX of span, while neither this frame's fin yaw nor the track's image crab
-    reaches level_crab_rad, the fuselage must lie within max_fuselage_offset_level instead
-    (_fuselage_offset_limit);
+    max_fuselage_offset_level / level_crab_rad: from FIN_MIN_SPAN_PX of span, while neither
+    this frame's fin yaw nor the track's image crab reaches level_crab_rad (always without
+    the fin cue, fin_arm_m None), the fuselage must lie within max_fuselage_offset_level
+    instead (_fuselage_offset_limit);
     bearing_hold_span_px / bearing_hold_s / bearing_min_snr / bearing_sigma_px: while
     tracking below bearing_hold_span_px predicted span (0 = off), a frame whose span is not
     measured gives a bearing-only fix on the fuselage blob found near the prediction
@@ -788,11 +788,18 @@ def _fuselage_offset_limit(state: ChainState, span_px: float, yaw: ImageYaw | No
     held-out seeds 8 and 9 are beyond 0.05). So, when the fin cue is
     configured and shows no crab (neither this frame's fin yaw nor the track's image crab
     reaches cfg.level_crab_rad), from FIN_MIN_SPAN_PX the limit is
-    cfg.max_fuselage_offset_level. Without the fin cue a crab cannot be told from a latched
-    tip, and the wide limit stays."""
+    cfg.max_fuselage_offset_level. Without the fin cue (no aircraft model) a crab cannot be
+    told from a latched tip, nor measured and corrected: no crab is assumed, and from
+    FIN_MIN_SPAN_PX the narrow limit holds too, so that a crabbed aircraft's spans are
+    refused (its track is then not valid) rather than taken uncorrected. Session 16: with
+    the wide limit there, the product's default let 20 deg crabs through 2-4 % long (150-203
+    rows over their protection level on seed 1) and, on held-out seeds, tracks started on a
+    tip latched onto residue (up to 33 rows half the range, 10.6 x the protection level)."""
     cfg = state.cfg
-    if cfg.fin_arm_m is None or span_px < FIN_MIN_SPAN_PX:
+    if span_px < FIN_MIN_SPAN_PX:
         return cfg.max_fuselage_offset
+    if cfg.fin_arm_m is None:
+        return min(cfg.max_fuselage_offset, cfg.max_fuselage_offset_level)
     psi = abs(yaw.yaw_rel_los_rad) if yaw is not None else 0.0
     crab = getattr(state.track, "crab_rad", None)
     if crab is not None and math.isfinite(crab):

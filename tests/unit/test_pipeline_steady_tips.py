@@ -128,7 +128,12 @@ def test_the_fuselage_offset_limit_is_narrow_without_a_crab() -> None:
         _fuselage_offset_limit(dataclasses.replace(state, track=crabbed), 80.0, None)
         == fin.max_fuselage_offset
     )
-    # A far span (no fin cue there) and a chain without the fin cue keep the wide limit.
+    # A far span (no fin cue there) keeps the wide limit.
     assert _fuselage_offset_limit(state, 30.0, None) == fin.max_fuselage_offset
+    # Without the aircraft model no crab can be measured, so none is assumed: the narrow
+    # limit (session 16: with the wide one the product's default let through 20 deg crabs
+    # 2-4 % long and tips latched onto residue, 2.2 x and 10.6 x their protection level).
     plain = initial_state(cam, CFG)
-    assert _fuselage_offset_limit(plain, 80.0, None) == CFG.max_fuselage_offset
+    assert CFG.fin_arm_m is None
+    assert _fuselage_offset_limit(plain, 80.0, None) == CFG.max_fuselage_offset_level
+    assert _fuselage_offset_limit(plain, 30.0, None) == CFG.max_fuselage_offset
