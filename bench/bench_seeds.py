@@ -9,7 +9,8 @@ Each seed is rendered once into WORK/seed<N>/<scenario> (bench_tracking's render
 while the scenario definition and codec are unchanged; keep one WORK per codec), run through
 the whole chain, and scored as bench_tracking scores it. Printed per scenario: one row per
 seed and their mean: < 300 m range RMSE, 300-800 m mean |range error|, 300-800 m detection
-rate, valid rows, wild valid rows (> 20 % off) and the 2-sigma coverage (range / 3-D).
+rate, valid rows, wild valid rows (> 20 % off), the 2-sigma coverage (range / 3-D) and the valid
+rows whose 3-D error exceeds their protection level (over PL: integrity failures).
 --smooth scores the offline smoothed track (bench_tracking --smooth, `track --smooth`).
 """
 
@@ -43,16 +44,17 @@ def _cells(run: bt.Run) -> list[float]:
         float(run.wild_valid),
         run.cover2,
         run.cover2_3d,
+        float(run.over_pl),
     ]
 
 
-HEADER = "seed    <300 m   300-800 m  det 300-800  valid  wild  2sig range / 3D"
+HEADER = "seed    <300 m   300-800 m  det 300-800  valid  wild  2sig range / 3D  over PL"
 
 
 def _row(label: str, c: list[float]) -> str:
     return (
         f"{label:>6} {c[0]:7.3f} m {c[1]:8.3f} % {c[2]:10.2f} {c[3]:8.0f} {c[4]:5.0f}"
-        f"   {c[5]:.2f} / {c[6]:.2f}"
+        f"   {c[5]:.2f} / {c[6]:.2f}    {c[7]:5.0f}"
     )
 
 
@@ -104,9 +106,10 @@ def main(argv: list[str] | None = None) -> int:
         rows = table[name]
         for seed, c in rows:
             print(_row(str(seed), c))
-        mean = [sum(c[k] for _, c in rows) / len(rows) for k in range(7)]
-        mean[3], mean[4] = sum(c[3] for _, c in rows), sum(c[4] for _, c in rows)
-        print(_row("mean", mean) + "   (valid and wild: totals)")
+        mean = [sum(c[k] for _, c in rows) / len(rows) for k in range(8)]
+        for k in (3, 4, 7):
+            mean[k] = sum(c[k] for _, c in rows)
+        print(_row("mean", mean) + "   (valid, wild and over PL: totals)")
     return 0
 
 

@@ -94,6 +94,7 @@ class Run:
     n_valid: int
     fps: float
     extra: dict[str, float] = field(default_factory=dict)
+    over_pl: int = 0  # valid frames whose 3-D error exceeds their protection level
 
 
 def _scenario(name: str, seed: int | None, hfov_deg: float | None = None) -> Scenario:
@@ -293,7 +294,7 @@ def _score(name: str, outs: list[Any], truth: Truth, fps: float) -> Run:
     n = min(len(outs), len(truth.range_m))
     trk = np.full((n, 3), np.nan)
     det = np.zeros(n, bool)
-    inside = inside3 = not_vis = wild = 0
+    inside = inside3 = not_vis = wild = over_pl = 0
     far_dz: list[float] = []  # confirmed at 1.5-2.5 km, valid or not (none is valid there)
     for i in range(n):
         out = outs[i][0]
@@ -315,6 +316,8 @@ def _score(name: str, outs: list[Any], truth: Truth, fps: float) -> Run:
         inside += abs(rng - float(truth.range_m[i])) <= 2.0 * sig_r
         inside3 += float(err @ np.linalg.solve(out.cov_cam_m2, err)) <= 8.0249  # chi2 3dof 95.45%
         wild += float(np.linalg.norm(err)) > 0.2 * float(truth.range_m[i])
+        pl = out.protection_level_m
+        over_pl += pl is not None and float(np.linalg.norm(err)) > pl
     m = Matched(
         np.arange(n, dtype=float), truth.pos[:n], trk, truth.range_m[:n],
         np.linalg.norm(trk, axis=1), truth.visible[:n], det,
@@ -326,7 +329,7 @@ def _score(name: str, outs: list[Any], truth: Truth, fps: float) -> Run:
         extra["far_confirmed_z_rmse_m"] = math.sqrt(float(np.mean(np.square(far_dz))))
     return Run(name, all_bands(m), inside / nd, inside3 / nd,
                float(det[six].mean()) if six.any() else math.nan, not_vis, wild,
-               int(det.sum()) + not_vis, fps, extra)  # fmt: skip
+               int(det.sum()) + not_vis, fps, extra, over_pl)  # fmt: skip
 
 
 def _write_csv(path: Path, outs: list[Any]) -> None:
@@ -391,10 +394,10 @@ def report(runs: dict[str, Run], vision: str = "chain") -> str:
                            "-"))  # fmt: skip
     lines.append("")
     lines.append(f"{'scenario':<12} {'valid@>=6px':>11} {'2sig range':>10} {'2sig 3D':>8} "
-                 f"{'valid':>6} {'wild':>5} {'notvis':>6} {'fps':>6}")  # fmt: skip
+                 f"{'valid':>6} {'wild':>5} {'overPL':>6} {'notvis':>6} {'fps':>6}")  # fmt: skip
     for r in runs.values():
         lines.append(f"{r.name:<12} {r.valid_6px:>11.4f} {r.cover2:>10.4f} {r.cover2_3d:>8.4f} "
-                     f"{r.n_valid:>6} {r.wild_valid:>5} {r.valid_not_visible:>6} "
+                     f"{r.n_valid:>6} {r.wild_valid:>5} {r.over_pl:>6} {r.valid_not_visible:>6} "
                      f"{r.fps:>6.1f}")  # fmt: skip
     lines.append("bars: valid@>=6px >= 0.99; 2-sigma coverage in [0.90, 0.98]")
     lines.append("")

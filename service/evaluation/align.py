@@ -71,7 +71,9 @@ def match_frames(track: Track, truth: FrameTruth) -> Matched:
         range_track_m=track.range_m[it],
         visible=truth.visible[iu],
         detected=track.valid[it],
-    )
+        protection_level_m=None if track.protection_level_m is None
+        else track.protection_level_m[it],
+    )  # fmt: skip
 
 
 def interpolate_positions(
@@ -126,7 +128,9 @@ def match_gps(
         range_track_m=track.range_m[known],
         visible=vis[known],
         detected=track.valid[known],
-    )
+        protection_level_m=None if track.protection_level_m is None
+        else track.protection_level_m[known],
+    )  # fmt: skip
 
 
 def _offset_cost(

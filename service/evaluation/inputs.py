@@ -29,6 +29,7 @@ BoolArray = npt.NDArray[np.bool_]
 
 TRACK_COLUMNS = ("frame", "time_s", "valid", "range_m", "x_m", "y_m", "z_m")
 MEAS_COLUMNS = ("meas_x_m", "meas_y_m", "meas_z_m", "meas_range_m")
+PL_COLUMN = "protection_level_m"  # optional: scored as integrity when present
 TRUTH_COLUMNS = ("frame", "time_s", "x_m", "y_m", "z_m", "range_m", "visible")
 GPS_COLUMNS = ("time_s", "lat_deg", "lon_deg")
 TRUE_WORDS = {"1", "true", "yes", "y", "t"}
@@ -36,13 +37,16 @@ TRUE_WORDS = {"1", "true", "yes", "y", "t"}
 
 @dataclass(frozen=True, slots=True)
 class Track:
-    """frame: (N,) int. t_s: (N,). valid: (N,). pos_m: (N, 3) NaN where none. range_m: (N,)."""
+    """frame: (N,) int. t_s: (N,). valid: (N,). pos_m: (N, 3) NaN where none. range_m: (N,).
+    protection_level_m: (N,) NaN where none; None when the CSV has no protection_level_m
+    column (it is optional: the integrity columns of `track`'s CSV)."""
 
     frame: IntArray
     t_s: FloatArray
     valid: BoolArray
     pos_m: FloatArray
     range_m: FloatArray
+    protection_level_m: FloatArray | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,6 +130,8 @@ def load_track(path: Path, measurements: bool = False) -> Track:
     valid = np.empty(n, bool)
     pos = np.empty((n, 3))
     rng = np.empty(n)
+    has_pl = not measurements and PL_COLUMN in cols
+    pl = np.full(n, np.nan)
     for i, r in enumerate(rows):
         line = i + 2
         frame[i] = _int(r["frame"], path, "frame", line)
@@ -134,11 +140,13 @@ def load_track(path: Path, measurements: bool = False) -> Track:
         rng[i] = _num(r[px + "range_m"], path, px + "range_m", line)
         finite = bool(np.all(np.isfinite(pos[i])))
         valid[i] = finite if measurements else (_flag(r["valid"]) and finite)
+        if has_pl:
+            pl[i] = _num(r[PL_COLUMN], path, PL_COLUMN, line)
     if not np.all(np.isfinite(t)):
         raise InputError(f"track CSV {path}: every row needs a time_s")
     # a missing range cell falls back to the norm of the position
     rng = np.where(np.isfinite(rng), rng, np.linalg.norm(pos, axis=1))
-    return Track(frame, t, valid, pos, rng)
+    return Track(frame, t, valid, pos, rng, pl if has_pl else None)
 
 
 def load_truth_csv(path: Path, cols: list[str], rows: list[dict[str, str]]) -> FrameTruth:

@@ -7,7 +7,10 @@ Per band (by TRUE range) over the frames where the aircraft is visible:
   standard deviation (ddof=0, so RMSE^2 = mean^2 + STD^2 exactly); range_rmse_m of
   (track range - true range); range_mean_abs_pct = 100 * mean(|range error| / true range);
   wild_rate: the share of detected frames whose 3-D position error exceeds 20 % of the true
-  range.
+  range; over_pl_count: the detected frames whose 3-D position error exceeds the protection
+  level the track reported for them (integrity failures), max_error_over_pl the largest
+  error / protection level among them (both None when the track carries no protection
+  level).
 Bands with no detected frame report None for the error statistics (null in JSON).
 
 Paper B reports Table 1 (1.5-2.5 km) and Table 2 (< 2 km) in this form; its printed RMSE and
@@ -40,6 +43,7 @@ METRIC_KEYS = (
     "y_mean_m", "y_rmse_m", "y_std_m",
     "z_mean_m", "z_rmse_m", "z_std_m",
     "range_rmse_m", "range_mean_abs_pct", "wild_rate",
+    "over_pl_count", "max_error_over_pl",
 )  # fmt: skip
 WILD_FRACTION = 0.2
 
@@ -50,7 +54,8 @@ class Matched:
 
     t_s: (N,) image time. pos_true_m, pos_track_m: (N, 3) camera frame (NaN where unknown).
     range_true_m, range_track_m: (N,). visible: (N,) truth says the aircraft is in view.
-    detected: (N,) the track is valid with a finite position.
+    detected: (N,) the track is valid with a finite position. protection_level_m: (N,) the
+    track's protection level (NaN where none), or None when the track has no such column.
     """
 
     t_s: FloatArray
@@ -60,6 +65,7 @@ class Matched:
     range_track_m: FloatArray
     visible: BoolArray
     detected: BoolArray
+    protection_level_m: FloatArray | None = None
 
 
 def _f(x: float) -> float | None:
@@ -92,7 +98,21 @@ def band_metrics(m: Matched, lo_m: float, hi_m: float) -> dict[str, float | int 
         out["wild_rate"] = _f(float(wild.mean()))
     else:
         out["range_rmse_m"] = out["range_mean_abs_pct"] = out["wild_rate"] = None
+    out["over_pl_count"], out["max_error_over_pl"] = _integrity(m, det, err)
     return out
+
+
+def _integrity(m: Matched, det: BoolArray, err: FloatArray) -> tuple[int | None, float | None]:
+    """(frames whose 3-D error exceeds their protection level, the largest error / PL) over
+    the detected frames with a protection level; (None, None) without any."""
+    if m.protection_level_m is None:
+        return None, None
+    pl = m.protection_level_m[det]
+    has = np.isfinite(pl) & (pl > 0.0)
+    if not has.any():
+        return None, None
+    ratio = np.linalg.norm(err[has], axis=1) / pl[has]
+    return int(np.count_nonzero(ratio > 1.0)), _f(float(ratio.max()))
 
 
 def all_bands(m: Matched) -> dict[str, dict[str, float | int | None]]:
@@ -103,7 +123,7 @@ def format_table(bands: dict[str, dict[str, float | int | None]]) -> str:
     """A plain-text table, one row per band (paper B Tables 1-2 layout, all axes)."""
     head = (f"{'band (m)':>10} {'n_vis':>6} {'det%':>6} "
             + " ".join(f"{a + '_' + s:>8}" for a in "xyz" for s in ("mean", "rmse", "std"))
-            + f" {'r_rmse':>8} {'|r|%':>6} {'wild%':>6}")  # fmt: skip
+            + f" {'r_rmse':>8} {'|r|%':>6} {'wild%':>6} {'overPL':>6} {'e/PL':>5}")  # fmt: skip
     lines = [head, "-" * len(head)]
 
     def num(v: float | int | None, w: int, scale: float = 1.0, prec: int = 2) -> str:
@@ -112,7 +132,9 @@ def format_table(bands: dict[str, dict[str, float | int | None]]) -> str:
     for key, row in bands.items():
         cells = [f"{key:>10}", f"{row['n_visible']:>6}", num(row["detection_rate"], 6, 100, 1)]
         cells += [num(row[f"{a}_{s}_m"], 8) for a in "xyz" for s in ("mean", "rmse", "std")]
+        over = row["over_pl_count"]
         cells += [num(row["range_rmse_m"], 8), num(row["range_mean_abs_pct"], 6),
-                  num(row["wild_rate"], 6, 100, 1)]  # fmt: skip
+                  num(row["wild_rate"], 6, 100, 1), f"{'-' if over is None else over:>6}",
+                  num(row["max_error_over_pl"], 5)]  # fmt: skip
         lines.append(" ".join(cells))
     return "\n".join(lines)

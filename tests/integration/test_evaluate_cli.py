@@ -310,3 +310,33 @@ def test_clock_offset_with_truth_csv(
         capsys,
     )
     assert "--clock-offset applies to GPS truth" in err
+
+
+def test_truth_csv_integrity_against_the_protection_level(run_dir: Path, tmp_path: Path) -> None:
+    """A track 1 % long everywhere whose protection level is 2 % of the range, except on
+    every tenth frame (0.5 %): exactly those frames are integrity failures, at 2 x PL."""
+    path = tmp_path / "track_pl.csv"
+    want = 0
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        wr = csv.writer(fh)
+        wr.writerow(["frame", "time_s", "valid", "range_m", "x_m", "y_m", "z_m",
+                     "protection_level_m"])  # fmt: skip
+        for r in _rows(run_dir / "truth.csv"):
+            f = int(r["frame"])
+            if r["visible"] != "1":
+                wr.writerow([f, r["time_s"], 0, "", "", "", "", ""])
+                continue
+            p = np.array([float(r[k]) for k in ("x_m", "y_m", "z_m")]) * SCALE
+            rng = float(r["range_m"])
+            pl = (0.005 if f % 10 == 0 else 0.02) * rng
+            want += f % 10 == 0
+            wr.writerow([f, r["time_s"], 1, f"{np.linalg.norm(p):.6f}",
+                         *(f"{v:.6f}" for v in p), f"{pl:.6f}"])  # fmt: skip
+    js = tmp_path / "m.json"
+    code = main(["evaluate", "--track", str(path), "--truth", str(run_dir / "truth.csv"),
+                 "--out", str(tmp_path / "ev"), "--json", str(js)])  # fmt: skip
+    assert code == 0
+    allb = json.loads(js.read_text(encoding="utf-8"))["bands"]["all"]
+    assert want > 0
+    assert allb["over_pl_count"] == want
+    assert allb["max_error_over_pl"] == pytest.approx(2.0, rel=1e-3)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -45,11 +46,11 @@ def _constructed() -> tuple[Matched, np.ndarray]:
     return m, err
 
 
-def _hand(m: Matched, lo: float, hi: float) -> dict[str, float]:
+def _hand(m: Matched, lo: float, hi: float) -> dict[str, float | None]:
     """Plain loops, written independently of the module."""
     vis = [i for i in range(len(m.t_s)) if m.visible[i] and lo <= m.range_true_m[i] < hi]
     det = [i for i in vis if m.detected[i]]
-    out: dict[str, float] = {"n_visible": len(vis), "detection_rate": len(det) / len(vis)}
+    out: dict[str, float | None] = {"n_visible": len(vis), "detection_rate": len(det) / len(vis)}
     for k, a in enumerate("xyz"):
         e = [m.pos_track_m[i][k] - m.pos_true_m[i][k] for i in det]
         mean = sum(e) / len(e)
@@ -66,17 +67,44 @@ def _hand(m: Matched, lo: float, hi: float) -> dict[str, float]:
         d = math.dist(m.pos_track_m[i], m.pos_true_m[i])
         wild += d > 0.2 * m.range_true_m[i]
     out["wild_rate"] = wild / len(det)
+    out["over_pl_count"] = out["max_error_over_pl"] = None
+    if m.protection_level_m is not None:
+        ratios = [
+            math.dist(m.pos_track_m[i], m.pos_true_m[i]) / m.protection_level_m[i]
+            for i in det
+            if m.protection_level_m[i] > 0
+        ]
+        out["over_pl_count"] = sum(r > 1.0 for r in ratios)
+        out["max_error_over_pl"] = max(ratios)
     return out
 
 
+@pytest.mark.parametrize("with_pl", [False, True], ids=["no-pl", "pl"])
 @pytest.mark.parametrize(("key", "lo", "hi"), BANDS, ids=[b[0] for b in BANDS])
-def test_band_matches_hand_computation(key: str, lo: float, hi: float) -> None:
+def test_band_matches_hand_computation(key: str, lo: float, hi: float, with_pl: bool) -> None:
     m, _ = _constructed()
+    if with_pl:
+        # a protection level of 1-4 % of the range: some rows' errors exceed it
+        frac = 0.01 + 0.03 * np.random.default_rng(3).random(len(m.t_s))
+        m = dataclasses.replace(m, protection_level_m=frac * m.range_true_m)
     got = all_bands(m)[key]
     want = _hand(m, lo, hi)
     assert set(got) == set(METRIC_KEYS)
     for k in METRIC_KEYS:
-        assert got[k] == pytest.approx(want[k], rel=1e-9, abs=1e-9), k
+        if want[k] is None:
+            assert got[k] is None, k
+        else:
+            assert got[k] == pytest.approx(want[k], rel=1e-9, abs=1e-9), k
+    if with_pl:
+        assert isinstance(got["over_pl_count"], int) and got["over_pl_count"] > 0
+
+
+def test_rows_without_a_protection_level_are_not_scored_for_integrity() -> None:
+    m, _ = _constructed()
+    none = dataclasses.replace(m, protection_level_m=np.full(len(m.t_s), np.nan))
+    b = all_bands(none)["all"]
+    assert b["over_pl_count"] is None and b["max_error_over_pl"] is None
+    assert "overPL" in format_table(all_bands(none))
 
 
 def test_known_offsets_are_recovered_in_a_clean_band() -> None:
