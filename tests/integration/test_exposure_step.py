@@ -2,7 +2,9 @@
 (a step of +25 %, then of -36 %) while the simulator's aircraft comes in from 500 m
 (`simulate --gain-steps`, mp4v). `track` holds the
 track through both, its valid rows within their protection level; the same chain without
-`_follow_gain` (gain_step_frac 0) loses it after each step, so the clip does test it."""
+`_follow_gain` (gain_step_frac 0) drops out after each step (lost after the first; after the
+second, since session 16's narrow fuselage-offset limit refuses its spans, it coasts for
+0.7 s instead of taking them), so the clip does test it."""
 
 from __future__ import annotations
 
@@ -69,15 +71,30 @@ def _statuses(run_dir: Path, cfg: ChainConfig) -> list[tuple[float, str, bool]]:
     return got
 
 
-def test_without_following_the_gain_the_track_is_lost(run_dir: Path) -> None:
+def _longest_unheld_s(statuses: list[tuple[float, str, bool]], t0: float, t1: float) -> float:
+    """The longest run of frames in [t0, t1) whose track is not confirmed, seconds."""
+    longest, since = 0.0, None
+    for t, s, _ in statuses:
+        if not t0 <= t < t1:
+            continue
+        if s == "confirmed":
+            since = None
+            continue
+        since = t if since is None else since
+        longest = max(longest, t - since + 1.0 / 30.0)
+    return longest
+
+
+def test_without_following_the_gain_the_track_drops_out(run_dir: Path) -> None:
     cfg = ChainConfig(wingspan_m=8.5)
     with_gain = _statuses(run_dir, cfg)
     without = _statuses(run_dir, replace(cfg, gain_step_frac=0.0))
+    assert "lost" in [s for t, s, _ in without if STEPS_S[0] <= t < STEPS_S[0] + 1.5]
     for t_step in STEPS_S:
-        after = [s for t, s, _ in without if t_step <= t < t_step + 1.5]
-        assert "lost" in after, (t_step, after)
+        assert _longest_unheld_s(without, t_step, t_step + 1.5) >= 0.5, t_step
         held = [s for t, s, _ in with_gain if t_step <= t < t_step + 1.5]
         assert "lost" not in held and "searching" not in held, (t_step, held)
+        assert _longest_unheld_s(with_gain, t_step, t_step + 1.5) <= 0.2, t_step
     # Before the first step the two are the same chain.
     assert [v for t, _, v in with_gain if t < STEPS_S[0]] == [
         v for t, _, v in without if t < STEPS_S[0]
