@@ -60,7 +60,13 @@ from service.tracking.integrity import (
     frozen_output,
 )
 from service.tracking.integrity import apply as apply_integrity
-from service.tracking.output import CameraFix, TrackOutput, TrackStatus, WingspanMeasurement
+from service.tracking.output import (
+    REFUSED_OFF_CENTRE,
+    CameraFix,
+    TrackOutput,
+    TrackStatus,
+    WingspanMeasurement,
+)
 from service.tracking.tracker import TrackStage, TrackState
 from service.vision.aircraft_region import aircraft_region, keep_region
 from service.vision.background import (
@@ -252,7 +258,10 @@ class ChainConfig:
     max_fuselage_offset_level / level_crab_rad: from FIN_MIN_SPAN_PX of span, while neither
     this frame's fin yaw nor the track's image crab reaches level_crab_rad (always without
     the fin cue, fin_arm_m None), the fuselage must lie within max_fuselage_offset_level
-    instead (_fuselage_offset_limit);
+    instead (_fuselage_offset_limit); unmeasured_crab_rad: without the fin cue (fin_arm_m
+    None) the crab is neither measured nor corrected, and the protection level carries the
+    range error a crab this large leaves, 1 / cos - 1 of the range (_range_bias_frac;
+    session 16: a 20 deg crab from 300 m left valid rows 4.6 % long, 1.9 x their PL);
     bearing_hold_span_px / bearing_hold_s / bearing_min_snr / bearing_sigma_px: while
     tracking below bearing_hold_span_px predicted span (0 = off), a frame whose span is not
     measured gives a bearing-only fix on the fuselage blob found near the prediction
@@ -345,6 +354,7 @@ class ChainConfig:
     max_fuselage_offset: float = 0.1
     max_fuselage_offset_level: float = 0.05
     level_crab_rad: float = math.radians(15.0)
+    unmeasured_crab_rad: float = math.radians(15.0)
     bearing_hold_span_px: float = 28.0
     bearing_hold_s: float = 3.0
     bearing_min_snr: float = 6.0
@@ -358,7 +368,8 @@ class ChainConfig:
         if not (math.isfinite(self.tip_corner_blur_px) and self.tip_corner_blur_px >= 0.0):
             raise ValueError(f"tip_corner_blur_px must be >= 0, got {self.tip_corner_blur_px}")
         unit = ("tip_chord_seen", "tip_chord_seen_sigma", "tip_chord_lit_sigma",
-                "max_fuselage_offset", "max_fuselage_offset_level", "level_crab_rad")  # fmt: skip
+                "max_fuselage_offset", "max_fuselage_offset_level", "level_crab_rad",
+                "unmeasured_crab_rad")  # fmt: skip
         for name in unit:
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):
@@ -621,9 +632,10 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     expect: Expectation | None,
     prefer: Expectation | None = None,
     gray_full: npt.NDArray[np.uint8] | None = None,
-) -> tuple[Candidate | None, WingspanMeasurement | None, float, ImageYaw | None]:
+) -> tuple[Candidate | None, WingspanMeasurement | None, float, ImageYaw | None, str | None]:
     """Detect and measure in the window; returns (target, measurement, measured noise, the
-    yaw the fin shows when cfg.fin_arm_m is set). gray_full: the whole frame in grey, when
+    yaw the fin shows when cfg.fin_arm_m is set, why a measured span was refused when the
+    station names it: REFUSED_OFF_CENTRE, else None). gray_full: the whole frame in grey, when
     the caller has it (a whole-frame search). A far track whose span this frame does not
     measure gets a bearing-only measurement on its fuselage (`_measure_bearing`)."""
     w, h = frame.size_wh
@@ -633,7 +645,7 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
     else:
         gray = to_gray(frame.image[y0:y1, x0:x1])
     diff = difference(gray, bg.mean[y0:y1, x0:x1])
-    target, meas, noise, yaw = _measure_span(
+    target, meas, noise, yaw, refused = _measure_span(
         state, bg, diff, (x0, y0, x1, y1), gate, expect, prefer, frame.size_wh
     )
     if meas is None:
@@ -650,7 +662,7 @@ def _measure(  # noqa: PLR0917 - one call site, arguments in stage order
             # not make step switch to another target.
             hold = prefer
         meas = _measure_bearing(state, diff, (x0, y0), hold, max(noise, 0.5), frame.t_capture_s)
-    return target, meas, noise, yaw
+    return target, meas, noise, yaw, refused
 
 
 def _measure_bearing(  # noqa: PLR0917 - _measure's inputs
@@ -712,8 +724,10 @@ def _measure_span(  # noqa: PLR0917 - _measure's inputs
     expect: Expectation | None,
     prefer: Expectation | None,
     size_wh: tuple[int, int],
-) -> tuple[Candidate | None, WingspanMeasurement | None, float, ImageYaw | None]:
-    """The wingspan measurement in the window (diff: its difference image); see _measure."""
+) -> tuple[Candidate | None, WingspanMeasurement | None, float, ImageYaw | None, str | None]:
+    """The wingspan measurement in the window (diff: its difference image); see _measure. The
+    last element names why a measured span was refused, where the station says so
+    (REFUSED_OFF_CENTRE), else None."""
     cfg = state.cfg
     w, h = size_wh
     x0, y0, x1, y1 = window
@@ -737,19 +751,19 @@ def _measure_span(  # noqa: PLR0917 - _measure's inputs
         # large for the gate) or missing: measure the wing line where the track predicts it.
         meas = _measure_line_at(diff, (x0, y0), far, sigma)
     if meas is None and target is None:
-        return None, None, noise, None
+        return None, None, noise, None, None
     if meas is None or meas.quality < cfg.min_quality:
-        return target, None, noise, None
+        return target, None, noise, None, None
     if expect is not None and not (
         1.0 / expect.max_span_ratio <= meas.span_px / expect.span_px <= expect.max_span_ratio
     ):
         # The tips ran far from the predicted span (onto a cloud edge beside a far wing, or
         # short of a wing cut by compression): not this frame's measurement of the aircraft.
-        return target, None, noise, None
+        return target, None, noise, None, None
     peak = fuselage_peak(diff, (x0, y0), meas.tips_uv, sigma)
     if peak.ratio < cfg.min_fuselage_ratio:
         # A uniform line (a cloud edge): no fuselage stands out between the tips.
-        return target, None, noise, None
+        return target, None, noise, None, None
     yaw = None
     if cfg.fin_arm_m is not None:
         # The range for the perspective of the fin cue: the span's, unyawed (a few % off
@@ -761,20 +775,20 @@ def _measure_span(  # noqa: PLR0917 - _measure's inputs
         )  # fmt: skip
     if abs(peak.offset_frac) > _fuselage_offset_limit(state, meas.span_px, yaw):
         # The fuselage is far off the tips' midpoint: a tip ran along something beside the
-        # wing.
-        return target, None, noise, None
+        # wing, or a crab the chain does not measure.
+        return target, None, noise, None, REFUSED_OFF_CENTRE
     if _offset_jumped(state.tip_offsets, peak.offset_frac, meas.span_px, cfg):
         # One tip latched onto something that stays put in the image (_offset_jumped).
-        return target, None, noise, None
+        return target, None, noise, None, None
     tips = meas.tips_uv
     m = cfg.edge_margin_px
     if np.any(tips < m) or np.any(tips[:, 0] > w - 1 - m) or np.any(tips[:, 1] > h - 1 - m):
         # A tip at the image border: part of the wing may be outside, the span is not whole.
-        return target, None, noise, None
+        return target, None, noise, None, None
     # The white-noise model misses what compression and mast shake add frame to frame.
     sigma_span = math.hypot(meas.sigma_span_px, cfg.span_noise_floor_px)
     meas = replace(meas, sigma_span_px=sigma_span, fuselage_offset_frac=peak.offset_frac)
-    return target, meas, noise, yaw
+    return target, meas, noise, yaw, None
 
 
 def _fuselage_offset_limit(state: ChainState, span_px: float, yaw: ImageYaw | None) -> float:
@@ -1079,7 +1093,7 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     # A whole-frame search converts the whole frame to grey: the background refresh reuses it.
     gray_full = to_gray(frame.image) if gate is None and not skip else None
     if skip:
-        target, meas, noise, yaw = None, None, bg.noise_sigma, None
+        target, meas, noise, yaw, refused = None, None, bg.noise_sigma, None, None
     else:
         if gate is None and cfg.shake_px > 0:
             bg = with_edge(bg)  # kept in the state until the next refresh replaces the mean
@@ -1090,7 +1104,9 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
             if near is not None:
                 box = _filter_box(near, gate, cfg)
                 bg = with_local_edge(bg, box, LOCAL_EDGE_MARGIN_PX)
-        target, meas, noise, yaw = _measure(state, bg, frame, gate, expect, prefer, gray_full)
+        target, meas, noise, yaw, refused = _measure(
+            state, bg, frame, gate, expect, prefer, gray_full
+        )
     fix: CameraFix | None = None
     if meas is not None:
         fix = _measure_fix(state, meas, t_s)
@@ -1129,7 +1145,7 @@ def step(state: ChainState, frame: Frame) -> tuple[ChainState, TrackOutput]:
     out = apply_integrity(out, new_track, icfg)
     offsets = _recent_offsets(state, t_s, meas)
     valid = out.valid and chain_rules_reason(scatter, fixes, offsets, cfg) == "ok"
-    out = replace(out, valid=valid)
+    out = replace(out, valid=valid, refused=refused)
     if new_track is not None and new_track.status == TrackStatus.CONFIRMED:
         unconfirmed_since = None
     new_state = ChainState(
@@ -1382,11 +1398,17 @@ def integrity_config(
 
 def _range_bias_frac(state: ChainState, track: TrackState | None) -> float:
     """The protection level's bias bound as a fraction of the range: pl_span_bias_px over
-    the span the track predicts (dR / R = d(span) / span; at least 1 px of span). 0 without
-    a track in front of the camera."""
+    the span the track predicts (dR / R = d(span) / span; at least 1 px of span), and
+    without the fin cue the range error of a crab up to unmeasured_crab_rad, which the chain
+    then cannot see (the span shrinks by cos: 1 / cos - 1). 0 without a track in front of
+    the camera."""
     if track is None or not track.x[2] > 1.0:
         return 0.0
-    return state.cfg.pl_span_bias_px / _track_span_px(state, track)
+    cfg = state.cfg
+    bias = cfg.pl_span_bias_px / _track_span_px(state, track)
+    if cfg.fin_arm_m is None:
+        bias += 1.0 / math.cos(cfg.unmeasured_crab_rad) - 1.0
+    return bias
 
 
 def _track_span_px(state: ChainState, track: TrackState) -> float:

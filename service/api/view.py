@@ -21,7 +21,7 @@ from calibration.station import (
 from service.api import schemas
 from service.guidance.compute import Guidance
 from service.runtime import Snapshot
-from service.tracking.output import FloatArray, TrackStatus
+from service.tracking.output import REFUSED_OFF_CENTRE, FloatArray, TrackStatus
 
 
 def _fin(x: float | None) -> float | None:
@@ -69,7 +69,23 @@ def _approach(g: Guidance, station: Station) -> schemas.Approach:
     )
 
 
+# Said beside the reason when this frame's span was refused for its fuselage standing off the
+# tips' midpoint (TrackOutput.refused): the operator learns why the track holds no range.
+OFF_CENTRE_NOTE = (
+    "span refused: the fuselage stands off the middle of the wing tips (a crab, which needs "
+    "the aircraft model chain.fin_arm_m to be measured, or a tip on something else)"
+)
+
+
 def invalid_reason(snap: Snapshot, age_s: float | None, stale_after_s: float) -> str | None:
+    reason = _invalid_reason(snap, age_s, stale_after_s)
+    out = snap.out
+    if reason is not None and out is not None and out.refused == REFUSED_OFF_CENTRE:
+        return f"{reason}; {OFF_CENTRE_NOTE}"
+    return reason
+
+
+def _invalid_reason(snap: Snapshot, age_s: float | None, stale_after_s: float) -> str | None:
     out = snap.out
     if snap.camera_stalled:
         return "camera: no frames" + (f" ({snap.error})" if snap.error else "")

@@ -73,6 +73,12 @@ class CameraFix:
     bearing_only: bool = False
 
 
+# TrackOutput.refused: the fuselage stood off the tips' midpoint by more than the chain allows
+# (service.pipeline._fuselage_offset_limit): a tip on something beside the wing, or a crab,
+# which without the aircraft model (fin_arm_m) the chain does not measure.
+REFUSED_OFF_CENTRE = "fuselage-off-centre"
+
+
 @dataclass(frozen=True, slots=True)
 class TrackOutput:
     """The chain's output for one frame.
@@ -101,6 +107,9 @@ class TrackOutput:
     # (3, 3) velocity covariance in the camera frame, (m/s)^2; None when the tracker has none
     # (the uplink then reports no speed accuracy rather than inventing one).
     cov_vel_cam_m2ps2: FloatArray | None = None
+    # Why this frame's span measurement was refused, when the chain names it (None
+    # otherwise): REFUSED_OFF_CENTRE.
+    refused: str | None = None
 
     @property
     def range_m(self) -> float | None:

@@ -30,7 +30,7 @@ from service.guidance.compute import guidance_from_track
 from service.guidance.link_status import UplinkStatus, VehiclePosition
 from service.runtime import Snapshot
 from service.settings import default_station
-from service.tracking.output import TrackOutput, TrackStatus
+from service.tracking.output import REFUSED_OFF_CENTRE, TrackOutput, TrackStatus
 from tests.e2e.station_server import TOKEN, Station, make_settings, running_station, wait_until
 
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
@@ -368,6 +368,24 @@ def test_track_view_validity_rules(
     t = track_view(snap, default_station(), now_s=now_s, alert_limit_m=40.0, stale_after_s=0.5)
     assert t.valid is (reason is None)
     assert (t.invalid_reason is None) if reason is None else (reason in (t.invalid_reason or ""))
+
+
+def test_a_span_refused_for_an_off_centre_fuselage_is_named() -> None:
+    # Session 16: without the aircraft model a crabbed aircraft's spans are refused; the
+    # operator is told why the track coasts, and a valid track carries no such note.
+    coasting = replace(_confirmed(10.0), valid=False, status=TrackStatus.COASTING,
+                       refused=REFUSED_OFF_CENTRE)  # fmt: skip
+    t = track_view(_snapshot(coasting), default_station(), now_s=10.1, alert_limit_m=40.0,
+                   stale_after_s=0.5)  # fmt: skip
+    assert not t.valid
+    assert t.invalid_reason is not None
+    assert t.invalid_reason.startswith("track coasting")
+    assert "fuselage stands off the middle of the wing tips" in t.invalid_reason
+    assert "chain.fin_arm_m" in t.invalid_reason
+    plain = replace(coasting, refused=None)
+    t = track_view(_snapshot(plain), default_station(), now_s=10.1, alert_limit_m=40.0,
+                   stale_after_s=0.5)  # fmt: skip
+    assert t.invalid_reason == "track coasting"
 
 
 def test_vehicle_gps_comes_from_the_uplink_downlink() -> None:

@@ -86,7 +86,7 @@ def test_far_track_measures_a_wing_the_mask_does_not_hold(at_prediction: bool) -
     bg = BackgroundModel(np.full((360, 640), SKY, np.float32), 0.5)
     expect = Expectation(np.array([0.5 * (left + right) + 1.0, V0]), 19.0, 30.0)
     gate = (250, 140, 370, 240)
-    target, meas, _, _ = _measure(state, bg, Frame(frame, 0.0, 0), gate, expect)
+    target, meas, _, _, _ = _measure(state, bg, Frame(frame, 0.0, 0), gate, expect)
     assert target is None
     if not at_prediction:
         assert meas is None

@@ -46,7 +46,7 @@ def _held_state(cfg: ChainConfig, last_fix_t_s: float = 0.0) -> ChainState:
 
 def _measure_only_fuselage(
     state: ChainState, t_s: float, wing_dn: float = 0.0
-) -> tuple[Candidate | None, WingspanMeasurement | None, float, ImageYaw | None]:
+) -> tuple[Candidate | None, WingspanMeasurement | None, float, ImageYaw | None, str | None]:
     rng = np.random.default_rng(3)
     diff = far_frame(LEFT + 0.4, RIGHT + 0.4, wing_dn=wing_dn, rng=rng, noise_dn=0.8)
     frame = np.clip(np.round(SKY + diff), 0, 255).astype(np.uint8)
@@ -62,7 +62,7 @@ def test_wingless_frame_gives_a_bearing_fix_on_the_fuselage() -> None:
     cfg = ChainConfig(wingspan_m=B, tracker=ApproachFilter())
     state = _held_state(cfg)
     t = 1.0 / 30.0
-    _, meas, _, _ = _measure_only_fuselage(state, t)
+    _, meas, _, _, _ = _measure_only_fuselage(state, t)
     assert meas is not None and is_bearing_measurement(meas)
     centre = meas.tips_uv.mean(axis=0)
     assert abs(centre[0] - 0.5 * (LEFT + RIGHT) - 0.4) < 1.0 and abs(centre[1] - V0) < 1.0
@@ -96,7 +96,7 @@ def test_no_hold_when_off_or_stale() -> None:
 
 def test_a_measured_wing_still_gives_a_span_fix() -> None:
     cfg = ChainConfig(wingspan_m=B, tracker=ApproachFilter())
-    _, meas, _, _ = _measure_only_fuselage(_held_state(cfg), 1.0 / 30.0, wing_dn=-60.0)
+    _, meas, _, _, _ = _measure_only_fuselage(_held_state(cfg), 1.0 / 30.0, wing_dn=-60.0)
     assert meas is not None and not is_bearing_measurement(meas)
     assert abs(meas.span_px - (RIGHT - LEFT)) < 1.5
 
@@ -105,7 +105,7 @@ def test_bearing_fixes_are_no_evidence_for_valid() -> None:
     cfg = ChainConfig(wingspan_m=B, tracker=ApproachFilter())
     state = _held_state(cfg)
     t = 1.0 / 30.0
-    _, meas, _, _ = _measure_only_fuselage(state, t)
+    _, meas, _, _, _ = _measure_only_fuselage(state, t)
     fix = _measure_fix(state, meas, t)
     assert fix is not None and is_bearing_fix(fix)
     track = cfg.tracker.advance(state.track, fix, t)
@@ -119,7 +119,7 @@ def test_a_bearing_frame_is_reported_as_such() -> None:
     cfg = ChainConfig(wingspan_m=B, tracker=ApproachFilter())
     state = _held_state(cfg)
     t = 1.0 / 30.0
-    _, meas, _, _ = _measure_only_fuselage(state, t)
+    _, meas, _, _, _ = _measure_only_fuselage(state, t)
     fix = _measure_fix(state, meas, t)
     assert meas is not None and meas.bearing_only and fix is not None and fix.bearing_only
     track = cfg.tracker.advance(state.track, fix, t)
