@@ -243,7 +243,10 @@ def test_floors_are_finite_and_never_below_their_bounds(
 @pytest.mark.parametrize("range_m", [300.0, 1000.0, 2500.0])
 def test_range_bias_frac_is_the_bias_bound_over_the_predicted_span(range_m: float) -> None:
     track = _track(range_m)
-    expected = CFG.pl_span_bias_px / _span_px(range_m)
+    # Without the fin cue the unmeasured crab's allowance is added (session 16,
+    # tests/unit/test_pipeline_crab_allowance.py).
+    crab = 1.0 / math.cos(CFG.unmeasured_crab_rad) - 1.0 if CFG.fin_arm_m is None else 0.0
+    expected = CFG.pl_span_bias_px / _span_px(range_m) + crab
     assert _range_bias_frac(STATE, track) == pytest.approx(expected)
     icfg = integrity_config(STATE, track, _approach(range_m), ())
     assert icfg.range_bias_frac == pytest.approx(expected)
@@ -251,7 +254,9 @@ def test_range_bias_frac_is_the_bias_bound_over_the_predicted_span(range_m: floa
         _range_floor_frac(STATE, track, _approach(range_m))
     )
     assert _range_bias_frac(STATE, None) == 0.0
-    off = initial_state(CAM, ChainConfig(wingspan_m=8.5, pl_span_bias_px=0.0))
+    off = initial_state(
+        CAM, ChainConfig(wingspan_m=8.5, pl_span_bias_px=0.0, unmeasured_crab_rad=0.0)
+    )
     assert _range_bias_frac(off, track) == 0.0
 
 
