@@ -233,7 +233,10 @@ class ChainSettings(_Section):
             gt=0,
             le=100,
             description="aircraft model: wing tips to the top of the fin, metres; turns on the "
-            "crab measurement from the fin (null: off, paper B's cos psi only)",
+            "crab measurement from the fin (null: off, paper B's cos psi only; then no crab is "
+            "measured: spans with the fuselage off the middle of the tips are refused and the "
+            "protection level allows for an unseen crab of up to 15 deg, docs/core.md session "
+            "16)",
         ),
     ] = None
     tip_chord_m: Annotated[
