@@ -45,6 +45,7 @@ import bench_tracking as bt  # noqa: E402
 
 from calibration.camera_file import load_camera  # noqa: E402
 from service import pipeline  # noqa: E402
+from service.evaluation import coverage  # noqa: E402
 from service.sim.encode import CODECS, video_spec  # noqa: E402
 from service.tracking import integrity  # noqa: E402
 from service.tracking.output import TrackStatus  # noqa: E402
@@ -181,7 +182,24 @@ def _pl_figures(val: list[dict[str, Any]]) -> str:
     return f"{np.max(e_pl):10.2f}  {int(np.sum(e_pl > 1.0)):7d}"
 
 
-def _band_table(rows: list[dict[str, Any]]) -> str:
+def signed_z(rows: list[dict[str, Any]]) -> list[float]:
+    """Per frame, in frame order: the valid frame's range error over its reported sigma
+    (signed), NaN for the others (the series whose correlation time sets how many
+    independent samples the coverage rests on)."""
+    return [math.copysign(r["z_r"], r["dr"]) if "z_r" in r else math.nan for r in rows]
+
+
+def _coverage_interval(val: list[dict[str, Any]], n_eff: float) -> str:
+    """The range and 3-D coverage's 95 % intervals over n_eff independent samples."""
+    r_lo, r_hi = coverage.wilson_interval(float(np.mean([r["z_r"] <= 2.0 for r in val])), n_eff)
+    d_lo, d_hi = coverage.wilson_interval(float(np.mean([r["in3"] for r in val])), n_eff)
+    return (
+        f"independent samples ~{n_eff:.0f}: 95 % interval of the coverage, range "
+        f"{r_lo:.2f}-{r_hi:.2f}, 3-D {d_lo:.2f}-{d_hi:.2f}"
+    )
+
+
+def _band_table(rows: list[dict[str, Any]], n_eff: float | None = None) -> str:
     lines = ["band m        >=6px  valid  top blocking reasons (share of the >=6px frames)"]
     cov = ["band m        valid  2sig range  2sig 3-D  p95 |dr|/sig  wild  max err/PL  over PL"]
     for lo, hi in BANDS_M:
@@ -228,6 +246,8 @@ def _band_table(rows: list[dict[str, Any]]) -> str:
             f"  {sum(r['wild'] for r in val):4d}  {_pl_figures(val)}"
             f"   valid while not visible: {nv}"
         )
+        n_eff = coverage.effective_samples(signed_z(rows)) if n_eff is None else n_eff
+        cov.append(_coverage_interval(val, n_eff))
     near = [r["dr"] for r in val if r["range"] < 300.0]
     mid = [abs(r["dr"]) / r["range"] for r in val if 300.0 <= r["range"] < 800.0]
     if near and mid:
@@ -287,6 +307,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"unknown scenario {name!r}: expected one of {', '.join(bt.SCENARIOS)}")
     video = video_spec(args.codec, args.bitrate_mbps)
     every: list[dict[str, Any]] = []
+    every_n_eff = 0.0  # the runs' independent samples add up
     for seed in seeds:
         flags = ["--codec", args.codec] + ([] if seed is None else ["--seed", str(seed)])
         if args.bitrate_mbps is not None:
@@ -308,13 +329,15 @@ def main(argv: list[str] | None = None) -> int:
             label = "own" if seed is None else str(seed)
             print(f"seed {label} {name}: {len(rows)} frames, {changed} differ in valid from the "
                   "record", file=sys.stderr)  # fmt: skip
+            n_eff = coverage.effective_samples(signed_z(rows))
             if args.per_run:
-                print(f"\nseed {label} {name}\n{_band_table(rows)}")
+                print(f"\nseed {label} {name}\n{_band_table(rows, n_eff)}")
             every += rows
+            every_n_eff += n_eff
     extra = "".join(f", {k}={v:g}" for k, v in overrides.items())
     extra += "".join(f", integrity.{k}={v:g}" for k, v in monitor.items())
     print(f"\ncodec {args.codec}, seeds {args.seeds}, {args.only}{extra}: all runs together")
-    print(_band_table(every))
+    print(_band_table(every, every_n_eff))
     return 0
 
 
