@@ -124,6 +124,12 @@ MAX_FIX_ABS = 1e9
 MAX_REL_ERROR = 10.0
 
 
+# Without the aircraft model the protection level allows for a crab up to this (ChainConfig.
+# unmeasured_crab_rad; the settings' chain.unmeasured_crab_deg and `track
+# --unmeasured-crab-deg` set it, at most MAX_UNMEASURED_CRAB_DEG).
+UNMEASURED_CRAB_DEG = 15.0
+MAX_UNMEASURED_CRAB_DEG = 45.0
+
 @dataclass(frozen=True, slots=True)
 class ChainConfig:
     """Tuning of the chain. wingspan_m is the only required field.
@@ -354,7 +360,7 @@ class ChainConfig:
     max_fuselage_offset: float = 0.1
     max_fuselage_offset_level: float = 0.05
     level_crab_rad: float = math.radians(15.0)
-    unmeasured_crab_rad: float = math.radians(15.0)
+    unmeasured_crab_rad: float = math.radians(UNMEASURED_CRAB_DEG)
     bearing_hold_span_px: float = 28.0
     bearing_hold_s: float = 3.0
     bearing_min_snr: float = 6.0

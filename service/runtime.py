@@ -42,6 +42,7 @@ from service.frame import Frame
 from service.geometry.sun import SunDirection
 from service.guidance.compute import Guidance, guidance_from_track
 from service.pipeline import (
+    UNMEASURED_CRAB_DEG,
     ChainConfig,
     ChainState,
     initial_state,
@@ -128,25 +129,30 @@ def station_chain(
     fin_arm_m: float | None,
     tip_chord_m: float,
     speed_range_mps: tuple[float, float] | None = None,
+    *,
+    unmeasured_crab_deg: float = UNMEASURED_CRAB_DEG,
 ) -> ChainConfig:
     """The station's chain configuration, in one place (the live station and `replay`).
 
     The filter's vertical (wing level, heading from the velocity) comes from the surveyed
     camera pose; fin arm, tip chord and the speed range are the aircraft's (settings
-    `chain`; None: the monitor's generic flying speeds, `with_speed_range`)."""
+    `chain`; None: the monitor's generic flying speeds, `with_speed_range`), and without
+    the fin arm the protection level allows for a crab up to unmeasured_crab_deg."""
     cfg = ChainConfig(
         wingspan_m=wingspan_m,
         tracker=ApproachFilter(up_cam=camera_up(station.camera_pose)),
         fin_arm_m=fin_arm_m,
         tip_chord_m=tip_chord_m,
+        unmeasured_crab_rad=math.radians(unmeasured_crab_deg),
     )
     return cfg if speed_range_mps is None else with_speed_range(cfg, speed_range_mps)
 
 
 def setup_json(station: Station, camera: CameraIntrinsics, chain: ChainConfig) -> str:
     """What a recorded session needs to be replayed through the same chain: station, camera
-    intrinsics, wingspan, the aircraft model (fin arm, tip chord, flying speeds) and the sun
-    direction the chain had when the session started (the sun moves 0.25 deg a minute)."""
+    intrinsics, wingspan, the aircraft model (fin arm, tip chord, flying speeds), the
+    allowance for an unmeasured crab and the sun direction the chain had when the session
+    started (the sun moves 0.25 deg a minute)."""
     return json.dumps(
         {
             "station": station.model_dump(mode="json"),
@@ -161,6 +167,7 @@ def setup_json(station: Station, camera: CameraIntrinsics, chain: ChainConfig) -
                 "tip_chord_m": chain.tip_chord_m,
                 "sun_cam": None if chain.sun_cam is None else list(chain.sun_cam),
                 "speed_range_mps": [chain.integrity.min_speed_mps, chain.integrity.max_speed_mps],
+                "unmeasured_crab_deg": math.degrees(chain.unmeasured_crab_rad),
             },
         }
     )

@@ -235,10 +235,22 @@ class ChainSettings(_Section):
             description="aircraft model: wing tips to the top of the fin, metres; turns on the "
             "crab measurement from the fin (null: off, paper B's cos psi only; then no crab is "
             "measured: spans with the fuselage off the middle of the tips are refused and the "
-            "protection level allows for an unseen crab of up to 15 deg, docs/core.md session "
-            "16)",
+            "protection level allows for an unseen crab of up to unmeasured_crab_deg, "
+            "docs/core.md session 16)",
         ),
     ] = None
+    unmeasured_crab_deg: Annotated[
+        float,
+        Field(
+            ge=0,
+            le=45,
+            description="without the aircraft model (fin_arm_m null) the crab is not "
+            "measured: the protection level allows for the range error of a crab up to this "
+            "many degrees (1 / cos - 1 of the range; 15 covers a 20 deg crab on the simulator, "
+            "docs/core.md session 16). Raise it for a site with strong crosswinds, or configure "
+            "fin_arm_m; unused with fin_arm_m",
+        ),
+    ] = 15.0
     tip_chord_m: Annotated[
         float,
         Field(

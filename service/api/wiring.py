@@ -145,7 +145,7 @@ def open_station(settings: Settings, setup: CameraSetup | None = None) -> Iterat
         setup = camera_setup(settings)
     chain = station_chain(
         setup.wingspan_m, setup.station, settings.chain.fin_arm_m, settings.chain.tip_chord_m,
-        settings.chain.speed_range_mps,
+        settings.chain.speed_range_mps, unmeasured_crab_deg=settings.chain.unmeasured_crab_deg,
     )  # fmt: skip
     # The chain's compiled kernels load in a thread of their own (~0.5-0.8 s once per
     # process; the first run on a machine compiles them, 20-30 s here): until they are in

@@ -24,7 +24,13 @@ from calibration.station import Station
 from service.adapters.recorder import Recorder, RecordingReader, export_csv, row_from
 from service.errors import InputError
 from service.guidance.compute import guidance_from_track
-from service.pipeline import ChainConfig, initial_state, step
+from service.pipeline import (
+    MAX_UNMEASURED_CRAB_DEG,
+    UNMEASURED_CRAB_DEG,
+    ChainConfig,
+    initial_state,
+    step,
+)
 from service.runtime import setup_json, station_chain
 from service.settings import RecorderSettings
 
@@ -82,9 +88,14 @@ def chain_from_setup(
         # Sessions recorded before the speed range was recorded ran with the generic one.
         speeds = chain.get("speed_range_mps")
         speed_range = None if speeds is None else (float(speeds[0]), float(speeds[1]))
+        # Sessions recorded before the unmeasured crab's allowance was recorded replay with
+        # today's default (the refusal of off-centre spans came with it and replays anyway).
+        crab_deg = float(chain.get("unmeasured_crab_deg", UNMEASURED_CRAB_DEG))
+        if not 0.0 <= crab_deg <= MAX_UNMEASURED_CRAB_DEG:
+            raise ValueError(f"unmeasured_crab_deg {crab_deg} not in [0, 45]")
         cfg = station_chain(
             wingspan_m, station, None if fin is None else float(fin), float(chain["tip_chord_m"]),
-            speed_range,
+            speed_range, unmeasured_crab_deg=crab_deg,
         )  # fmt: skip
         if sun is not None:
             sx, sy, sz = (float(v) for v in sun)
@@ -94,7 +105,7 @@ def chain_from_setup(
         raise InputError(
             f"session {session}: recorded chain setup is malformed ({exc!r}); expected "
             "fin_arm_m (number or null), tip_chord_m (number), sun_cam (3 numbers or null), "
-            "speed_range_mps (2 numbers, optional)"
+            "speed_range_mps (2 numbers, optional), unmeasured_crab_deg (0-45, optional)"
         ) from exc
 
 

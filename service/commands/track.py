@@ -65,7 +65,14 @@ from calibration.station import camera_up
 from service.adapters.sources import ImageFolderSource, ReadAheadSource, VideoFileSource
 from service.commands.track_sun import VideoSun, add_sun_options, parse_sun, sun_summary
 from service.errors import InputError
-from service.pipeline import ChainConfig, initial_state, step, with_speed_range
+from service.pipeline import (
+    MAX_UNMEASURED_CRAB_DEG,
+    UNMEASURED_CRAB_DEG,
+    ChainConfig,
+    initial_state,
+    step,
+    with_speed_range,
+)
 from service.tracking.filter import ApproachFilter, smooth_outputs
 from service.tracking.integrity import frame_signature
 from service.tracking.output import TrackOutput
@@ -191,6 +198,14 @@ def register(subparsers: Any) -> None:
         "aircraft is yawed (default 0: not modelled)",
     )
     p.add_argument(
+        "--unmeasured-crab-deg",
+        default=None,
+        metavar="DEG",
+        help="without --fin-arm-m the crab is not measured: the protection level allows for "
+        f"the range error of a crab up to DEG degrees (default {UNMEASURED_CRAB_DEG:g}; 0 to "
+        f"{MAX_UNMEASURED_CRAB_DEG:g}; unused with --fin-arm-m)",
+    )
+    p.add_argument(
         "--speed-range-mps",
         default=None,
         metavar="MIN,MAX",
@@ -232,6 +247,21 @@ def parse_aircraft(
                 f"({wingspan_m:g}), got {tip_chord!r}"
             )
     return fin_arm_m, tip_chord_m
+
+
+def parse_unmeasured_crab(text: str | None) -> float:
+    """The unmeasured crab's allowance in radians from --unmeasured-crab-deg (the default
+    without it); InputError naming the option when it is not a number of degrees in
+    [0, MAX_UNMEASURED_CRAB_DEG]."""
+    if text is None:
+        return math.radians(UNMEASURED_CRAB_DEG)
+    deg = _number(text)
+    if not 0.0 <= deg <= MAX_UNMEASURED_CRAB_DEG:
+        raise InputError(
+            f"--unmeasured-crab-deg must be a number of degrees from 0 to "
+            f"{MAX_UNMEASURED_CRAB_DEG:g}, got {text!r}"
+        )
+    return math.radians(deg)
 
 
 def parse_speed_range(text: str | None) -> tuple[float, float] | None:
@@ -311,10 +341,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--search-every must be a whole number >= 1, got {search_every}")
     fin_arm_m, tip_chord_m = parse_aircraft(args.fin_arm_m, args.tip_chord_m, wingspan_m)
     speed_range = parse_speed_range(args.speed_range_mps)
+    unmeasured_crab_rad = parse_unmeasured_crab(args.unmeasured_crab_deg)
     sun = parse_sun(args)
     cfg = ChainConfig(
         wingspan_m=wingspan_m, search_every=search_every, fin_arm_m=fin_arm_m,
         tip_chord_m=tip_chord_m, sun_cam=None if sun is None else sun.current.sun_cam,
+        unmeasured_crab_rad=unmeasured_crab_rad,
     )  # fmt: skip
     if speed_range is not None:
         cfg = with_speed_range(cfg, speed_range)

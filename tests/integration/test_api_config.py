@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +18,8 @@ from service.api.wiring import open_station
 from service.cli import main
 from service.commands.serve import cli_overrides
 from service.errors import ConfigError
-from service.settings import Settings, default_station, load_settings
+from service.pipeline import MAX_UNMEASURED_CRAB_DEG, UNMEASURED_CRAB_DEG
+from service.settings import ChainSettings, Settings, default_station, load_settings
 
 
 def _validate(cfg: Path, capsys: pytest.CaptureFixture[str], *extra: str) -> tuple[int, str, str]:
@@ -225,3 +227,13 @@ def test_aircraft_model_reaches_the_station_chain(tmp_path: Path) -> None:
         monitor = parts.runtime.chain.integrity
     assert (monitor.min_speed_mps, monitor.max_speed_mps) == (20.0, 45.0)
     assert monitor.flight_evidence  # the rest of the chain's monitor is kept
+    windy = _write(tmp_path, "chain:\n  unmeasured_crab_deg: 25\nrecorder:\n  enabled: false\n")
+    with open_station(load_settings(windy)) as parts:
+        assert parts.runtime.chain.unmeasured_crab_rad == pytest.approx(math.radians(25.0))
+    # The settings' default and bound are the chain's.
+    field = ChainSettings.model_fields["unmeasured_crab_deg"]
+    assert field.default == UNMEASURED_CRAB_DEG
+    assert any(getattr(m, "le", None) == MAX_UNMEASURED_CRAB_DEG for m in field.metadata)
+    for bad in ("-1", "50", "wide"):
+        with pytest.raises(ConfigError, match="unmeasured_crab_deg"):
+            load_settings(_write(tmp_path, f"chain:\n  unmeasured_crab_deg: {bad}\n"))

@@ -61,3 +61,31 @@ def test_an_unmeasured_crab_is_refused_or_within_the_protection_level(run_dir: P
     assert max(ratios) < 1.0
     _, bare = _run(run_dir, replace(cfg, unmeasured_crab_rad=0.0))
     assert sum(r > 1.0 for r in bare) >= 10
+
+
+def _cli_over_pl(run_dir: Path, out: Path, *extra: str) -> tuple[int, int]:
+    """`track` on the clip: (valid rows, valid rows whose error exceeds their PL)."""
+    subprocess.run(
+        [sys.executable, "-m", "service", "track", str(run_dir / "video.mp4"), "--camera",
+         str(run_dir / "camera.yaml"), "--wingspan", "8.5", "--out", str(out), "--no-progress",
+         *extra],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    with (run_dir / "truth.csv").open(newline="", encoding="utf-8") as fh:
+        truth = list(csv.DictReader(fh))
+    with out.open(newline="", encoding="utf-8") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["valid"] == "1"]
+    over = 0
+    for r in rows:
+        t = truth[int(r["frame"])]
+        err = np.linalg.norm([float(r[k]) - float(t[k]) for k in ("x_m", "y_m", "z_m")])
+        over += bool(err > float(r["protection_level_m"]))
+    return len(rows), over
+
+
+def test_the_allowance_is_a_track_option(run_dir: Path, tmp_path: Path) -> None:
+    # --unmeasured-crab-deg reaches the chain: the default covers the clip's crab, 0 does not.
+    n_default, over_default = _cli_over_pl(run_dir, tmp_path / "a.csv")
+    n_bare, over_bare = _cli_over_pl(run_dir, tmp_path / "b.csv", "--unmeasured-crab-deg", "0")
+    assert n_default >= 30 and over_default == 0
+    assert over_bare >= 10 and n_bare >= n_default

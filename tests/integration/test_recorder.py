@@ -6,6 +6,7 @@ import csv
 import dataclasses
 import io
 import json
+import math
 import sqlite3
 import subprocess
 import sys
@@ -32,7 +33,7 @@ from service.commands.replay import chain_from_setup
 from service.errors import InputError
 from service.frame import Frame
 from service.guidance.compute import guidance_from_track
-from service.pipeline import ChainConfig, with_speed_range
+from service.pipeline import UNMEASURED_CRAB_DEG, ChainConfig, with_speed_range
 from service.runtime import setup_json, station_chain
 from service.settings import default_station
 from service.tracking.filter import ApproachFilter
@@ -253,6 +254,14 @@ def test_replay_rebuilds_the_chain_the_station_recorded(tmp_path: Path) -> None:
     with Recorder(db) as rec:
         sid = rec.start_session("approach", "test", setup_json(station, CAM, fast))
     assert chain_from_setup(RecordingReader(db).setup(sid), station, 8.5, sid)[0] == fast
+    # And a site's own allowance for an unmeasured crab (no fin arm).
+    windy = station_chain(8.5, station, None, 0.0, unmeasured_crab_deg=25.0)
+    assert windy.unmeasured_crab_rad == pytest.approx(math.radians(25.0))
+    with Recorder(db) as rec:
+        sid = rec.start_session("approach", "test", setup_json(station, CAM, windy))
+    back = chain_from_setup(RecordingReader(db).setup(sid), station, 8.5, sid)[0]
+    assert back.unmeasured_crab_rad == pytest.approx(windy.unmeasured_crab_rad)
+    assert back == dataclasses.replace(windy, unmeasured_crab_rad=back.unmeasured_crab_rad)
 
 
 def test_replay_of_an_old_or_malformed_chain_setup(tmp_path: Path) -> None:
@@ -263,6 +272,12 @@ def test_replay_of_an_old_or_malformed_chain_setup(tmp_path: Path) -> None:
     assert chain.fin_arm_m is None and chain.tip_chord_m == 0.0 and chain.sun_cam is None
     for bad in ({"fin_arm_m": "x", "tip_chord_m": 0.0, "sun_cam": None},
                 {"fin_arm_m": None, "tip_chord_m": 0.0, "sun_cam": [1.0, 2.0]},
-                {"tip_chord_m": 0.0, "sun_cam": None}):  # fmt: skip
+                {"tip_chord_m": 0.0, "sun_cam": None},
+                {**doc["chain"], "unmeasured_crab_deg": 90.0},
+                {**doc["chain"], "unmeasured_crab_deg": "wide"}):  # fmt: skip
         with pytest.raises(InputError, match=r"recorded chain setup is malformed.*expected"):
             chain_from_setup({**doc, "chain": bad}, STATION, 8.5, 4)
+    # A session recorded before the allowance was: today's default.
+    before = {k: v for k, v in doc["chain"].items() if k != "unmeasured_crab_deg"}
+    chain, _ = chain_from_setup({**doc, "chain": before}, STATION, 8.5, 4)
+    assert chain.unmeasured_crab_rad == pytest.approx(math.radians(UNMEASURED_CRAB_DEG))

@@ -201,6 +201,9 @@ def test_aircraft_model_options(clip: tuple[Path, Path], tmp_path: Path) -> None
         ("--speed-range-mps", "20", "--speed-range-mps must be MIN,MAX"),
         ("--speed-range-mps", "a,b", "--speed-range-mps must be MIN,MAX"),
         ("--speed-range-mps", "10,1000", "--speed-range-mps must be MIN,MAX"),
+        ("--unmeasured-crab-deg", "-5", "--unmeasured-crab-deg must be a number of degrees"),
+        ("--unmeasured-crab-deg", "60", "--unmeasured-crab-deg must be a number of degrees"),
+        ("--unmeasured-crab-deg", "wide", "--unmeasured-crab-deg must be a number of degrees"),
     ):
         bad = _run(*args, opt, value)
         assert bad.returncode == 2, (opt, value)
