@@ -81,6 +81,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"unknown scenario {name!r}: expected one of {', '.join(bt.SCENARIOS)}")
     video = video_spec(args.codec, args.bitrate_mbps)
     table: dict[str, list[tuple[int, list[float]]]] = {n: [] for n in names}
+    runs: dict[str, list[bt.Run]] = {n: [] for n in names}
     for seed in seeds:
         flags = ["--seed", str(seed), "--codec", args.codec, "--heading", args.heading]
         if args.bitrate_mbps is not None:
@@ -95,7 +96,9 @@ def main(argv: list[str] | None = None) -> int:
         work = Path(args.work) / f"seed{seed}"
         work.mkdir(parents=True, exist_ok=True)
         for name in names:
-            table[name].append((seed, _cells(bt.run_scenario(name, run_args, work, video))))
+            run = bt.run_scenario(name, run_args, work, video)
+            table[name].append((seed, _cells(run)))
+            runs[name].append(run)
     sun = "no sun" if args.no_sun else "the scenario's sun"
     kind = "offline smoothed track (--smooth)" if args.smooth else "causal track"
     lens = "" if args.hfov_deg is None else f", HFOV {args.hfov_deg:g} deg"
@@ -110,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         for k in (3, 4, 7):
             mean[k] = sum(c[k] for _, c in rows)
         print(_row("mean", mean) + "   (valid, wild and over PL: totals)")
+        print(bt.pooled_coverage(runs[name]))
     return 0
 
 

@@ -45,6 +45,7 @@ from calibration.camera_file import load_camera  # noqa: E402
 from calibration.station import camera_up  # noqa: E402
 from service.adapters.sources import VideoFileSource  # noqa: E402
 from service.commands.track import COLUMNS, row_for  # noqa: E402
+from service.evaluation import coverage  # noqa: E402
 from service.evaluation.tables import Matched, all_bands  # noqa: E402
 from service.geometry.sun import sun_in_camera  # noqa: E402
 from service.geometry.wingspan_range import fix_from_measurement  # noqa: E402
@@ -95,6 +96,10 @@ class Run:
     fps: float
     extra: dict[str, float] = field(default_factory=dict)
     over_pl: int = 0  # valid frames whose 3-D error exceeds their protection level
+    # The independent samples cover2 rests on (service.evaluation.coverage: the errors are
+    # slow, so a run's valid frames are far fewer samples), and the frames it was taken on.
+    samples: float = math.nan
+    n_scored: int = 0
 
 
 def _scenario(name: str, seed: int | None, hfov_deg: float | None = None) -> Scenario:
@@ -295,6 +300,7 @@ def _score(name: str, outs: list[Any], truth: Truth, fps: float) -> Run:
     trk = np.full((n, 3), np.nan)
     det = np.zeros(n, bool)
     inside = inside3 = not_vis = wild = over_pl = 0
+    z_signed = np.full(n, np.nan)  # range error / sigma of the scored valid frames
     far_dz: list[float] = []  # confirmed at 1.5-2.5 km, valid or not (none is valid there)
     for i in range(n):
         out = outs[i][0]
@@ -314,6 +320,7 @@ def _score(name: str, outs: list[Any], truth: Truth, fps: float) -> Run:
         u = out.pos_cam_m / rng
         sig_r = math.sqrt(float(u @ out.cov_cam_m2 @ u))
         inside += abs(rng - float(truth.range_m[i])) <= 2.0 * sig_r
+        z_signed[i] = (rng - float(truth.range_m[i])) / sig_r if sig_r > 0 else np.nan
         inside3 += float(err @ np.linalg.solve(out.cov_cam_m2, err)) <= 8.0249  # chi2 3dof 95.45%
         wild += float(np.linalg.norm(err)) > 0.2 * float(truth.range_m[i])
         pl = out.protection_level_m
@@ -329,7 +336,24 @@ def _score(name: str, outs: list[Any], truth: Truth, fps: float) -> Run:
         extra["far_confirmed_z_rmse_m"] = math.sqrt(float(np.mean(np.square(far_dz))))
     return Run(name, all_bands(m), inside / nd, inside3 / nd,
                float(det[six].mean()) if six.any() else math.nan, not_vis, wild,
-               int(det.sum()) + not_vis, fps, extra, over_pl)  # fmt: skip
+               int(det.sum()) + not_vis, fps, extra, over_pl,
+               coverage.effective_samples(z_signed), int(det.sum()))  # fmt: skip
+
+
+def pooled_coverage(runs: list[Run]) -> str:
+    """The 2-sigma coverage of the runs' scored valid frames together, and its 95 %
+    interval over their independent samples (the runs' samples add up)."""
+    n = sum(r.n_scored for r in runs)
+    if n == 0:
+        return "2-sigma coverage, pooled: no valid frame"
+    cover = sum(r.cover2 * r.n_scored for r in runs) / n
+    cover3 = sum(r.cover2_3d * r.n_scored for r in runs) / n
+    samples = sum(r.samples for r in runs if math.isfinite(r.samples))
+    lo, hi = coverage.wilson_interval(cover, samples)
+    lo3, hi3 = coverage.wilson_interval(cover3, samples)
+    return (f"2-sigma coverage, pooled over {n} valid frames (~{samples:.0f} independent "
+            f"samples): range {cover:.3f} (95 % interval {lo:.2f}-{hi:.2f}), 3-D {cover3:.3f} "
+            f"({lo3:.2f}-{hi3:.2f}); bar 0.90-0.98")  # fmt: skip
 
 
 def _write_csv(path: Path, outs: list[Any]) -> None:
@@ -394,12 +418,15 @@ def report(runs: dict[str, Run], vision: str = "chain") -> str:
                            "-"))  # fmt: skip
     lines.append("")
     lines.append(f"{'scenario':<12} {'valid@>=6px':>11} {'2sig range':>10} {'2sig 3D':>8} "
-                 f"{'valid':>6} {'wild':>5} {'overPL':>6} {'notvis':>6} {'fps':>6}")  # fmt: skip
+                 f"{'samples':>7} {'valid':>6} {'wild':>5} {'overPL':>6} {'notvis':>6} "
+                 f"{'fps':>6}")  # fmt: skip
     for r in runs.values():
         lines.append(f"{r.name:<12} {r.valid_6px:>11.4f} {r.cover2:>10.4f} {r.cover2_3d:>8.4f} "
-                     f"{r.n_valid:>6} {r.wild_valid:>5} {r.over_pl:>6} {r.valid_not_visible:>6} "
-                     f"{r.fps:>6.1f}")  # fmt: skip
+                     f"{r.samples:>7.0f} {r.n_valid:>6} {r.wild_valid:>5} {r.over_pl:>6} "
+                     f"{r.valid_not_visible:>6} {r.fps:>6.1f}")  # fmt: skip
     lines.append("bars: valid@>=6px >= 0.99; 2-sigma coverage in [0.90, 0.98]")
+    lines.append(pooled_coverage(list(runs.values())))
+    lines.append("  (samples: independent samples behind a run's coverage; its errors are slow)")
     lines.append("")
     lines.append(f"{'scenario':<12} {'band':>10} {'det%':>6} {'x_rmse':>8} {'y_rmse':>8} "
                  f"{'z_rmse':>8} {'r_rmse':>8} {'|r|%':>6}")  # fmt: skip
