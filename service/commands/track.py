@@ -74,7 +74,7 @@ from service.pipeline import (
     with_speed_range,
 )
 from service.tracking.filter import ApproachFilter, smooth_outputs
-from service.tracking.integrity import frame_signature
+from service.tracking.integrity import accuracies, frame_signature
 from service.tracking.output import TrackOutput
 from service.tracking.tracker import TrackState
 from service.vision import kernels
@@ -109,6 +109,7 @@ COLUMNS = (
     "tip_r_u",
     "tip_r_v",
     "fix_kind",
+    "sigma_track_range_m",
 )
 
 # OpenCV worker threads for the chain (1: its calls run in the calling thread, see above).
@@ -313,6 +314,8 @@ def row_for(out: TrackOutput) -> list[str]:
     row += [_fmt(float(v)) for v in fix.pos_cam_m] if fix else ["", "", ""]
     row += [_fmt(float(v), 3) for v in m.tips_uv.reshape(-1)] if m else ["", "", "", ""]
     row.append("" if fix is None else "bearing" if fix.bearing_only else "span")
+    # The reported range 1-sigma: the covariance along the line of sight.
+    row.append(_fmt(accuracies(pos, cov)[2]) if pos is not None and cov is not None else "")
     return row
 
 

@@ -73,6 +73,7 @@ def match_frames(track: Track, truth: FrameTruth) -> Matched:
         detected=track.valid[it],
         protection_level_m=None if track.protection_level_m is None
         else track.protection_level_m[it],
+        sigma_range_m=None if track.sigma_range_m is None else track.sigma_range_m[it],
     )  # fmt: skip
 
 
@@ -130,6 +131,7 @@ def match_gps(
         detected=track.valid[known],
         protection_level_m=None if track.protection_level_m is None
         else track.protection_level_m[known],
+        sigma_range_m=None if track.sigma_range_m is None else track.sigma_range_m[known],
     )  # fmt: skip
 
 

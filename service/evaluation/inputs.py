@@ -30,6 +30,7 @@ BoolArray = npt.NDArray[np.bool_]
 TRACK_COLUMNS = ("frame", "time_s", "valid", "range_m", "x_m", "y_m", "z_m")
 MEAS_COLUMNS = ("meas_x_m", "meas_y_m", "meas_z_m", "meas_range_m")
 PL_COLUMN = "protection_level_m"  # optional: scored as integrity when present
+SIGMA_RANGE_COLUMN = "sigma_track_range_m"  # optional: the 2-sigma coverage when present
 TRUTH_COLUMNS = ("frame", "time_s", "x_m", "y_m", "z_m", "range_m", "visible")
 GPS_COLUMNS = ("time_s", "lat_deg", "lon_deg")
 TRUE_WORDS = {"1", "true", "yes", "y", "t"}
@@ -39,7 +40,8 @@ TRUE_WORDS = {"1", "true", "yes", "y", "t"}
 class Track:
     """frame: (N,) int. t_s: (N,). valid: (N,). pos_m: (N, 3) NaN where none. range_m: (N,).
     protection_level_m: (N,) NaN where none; None when the CSV has no protection_level_m
-    column (it is optional: the integrity columns of `track`'s CSV)."""
+    column (it is optional: the integrity columns of `track`'s CSV). sigma_range_m: (N,)
+    the track's reported range 1-sigma, NaN where none; None without its column."""
 
     frame: IntArray
     t_s: FloatArray
@@ -47,6 +49,7 @@ class Track:
     pos_m: FloatArray
     range_m: FloatArray
     protection_level_m: FloatArray | None = None
+    sigma_range_m: FloatArray | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,6 +135,8 @@ def load_track(path: Path, measurements: bool = False) -> Track:
     rng = np.empty(n)
     has_pl = not measurements and PL_COLUMN in cols
     pl = np.full(n, np.nan)
+    has_sigma = not measurements and SIGMA_RANGE_COLUMN in cols
+    sigma = np.full(n, np.nan)
     for i, r in enumerate(rows):
         line = i + 2
         frame[i] = _int(r["frame"], path, "frame", line)
@@ -142,11 +147,14 @@ def load_track(path: Path, measurements: bool = False) -> Track:
         valid[i] = finite if measurements else (_flag(r["valid"]) and finite)
         if has_pl:
             pl[i] = _num(r[PL_COLUMN], path, PL_COLUMN, line)
+        if has_sigma:
+            sigma[i] = _num(r[SIGMA_RANGE_COLUMN], path, SIGMA_RANGE_COLUMN, line)
     if not np.all(np.isfinite(t)):
         raise InputError(f"track CSV {path}: every row needs a time_s")
     # a missing range cell falls back to the norm of the position
     rng = np.where(np.isfinite(rng), rng, np.linalg.norm(pos, axis=1))
-    return Track(frame, t, valid, pos, rng, pl if has_pl else None)
+    return Track(frame, t, valid, pos, rng, pl if has_pl else None,
+                 sigma if has_sigma else None)  # fmt: skip
 
 
 def load_truth_csv(path: Path, cols: list[str], rows: list[dict[str, str]]) -> FrameTruth:

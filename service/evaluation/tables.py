@@ -10,7 +10,12 @@ Per band (by TRUE range) over the frames where the aircraft is visible:
   range; over_pl_count: the detected frames whose 3-D position error exceeds the protection
   level the track reported for them (integrity failures), max_error_over_pl the largest
   error / protection level among them (both None when the track carries no protection
-  level).
+  level);
+- cover2_range: the share of the detected frames whose range error is within twice the
+  track's reported range 1-sigma, cover2_samples the independent samples that share rests
+  on (the errors are slow, service.evaluation.coverage), cover2_low / cover2_high its 95 %
+  interval (all four None when the track carries no range sigma; issue 4's bar: 0.90-0.98,
+  judged on the interval).
 Bands with no detected frame report None for the error statistics (null in JSON).
 
 Paper B reports Table 1 (1.5-2.5 km) and Table 2 (< 2 km) in this form; its printed RMSE and
@@ -24,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+
+from service.evaluation import coverage
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -44,6 +51,7 @@ METRIC_KEYS = (
     "z_mean_m", "z_rmse_m", "z_std_m",
     "range_rmse_m", "range_mean_abs_pct", "wild_rate",
     "over_pl_count", "max_error_over_pl",
+    "cover2_range", "cover2_samples", "cover2_low", "cover2_high",
 )  # fmt: skip
 WILD_FRACTION = 0.2
 
@@ -56,6 +64,7 @@ class Matched:
     range_true_m, range_track_m: (N,). visible: (N,) truth says the aircraft is in view.
     detected: (N,) the track is valid with a finite position. protection_level_m: (N,) the
     track's protection level (NaN where none), or None when the track has no such column.
+    sigma_range_m: (N,) the track's reported range 1-sigma (NaN where none), or None likewise.
     """
 
     t_s: FloatArray
@@ -66,6 +75,7 @@ class Matched:
     visible: BoolArray
     detected: BoolArray
     protection_level_m: FloatArray | None = None
+    sigma_range_m: FloatArray | None = None
 
 
 def _f(x: float) -> float | None:
@@ -99,7 +109,28 @@ def band_metrics(m: Matched, lo_m: float, hi_m: float) -> dict[str, float | int 
     else:
         out["range_rmse_m"] = out["range_mean_abs_pct"] = out["wild_rate"] = None
     out["over_pl_count"], out["max_error_over_pl"] = _integrity(m, det, err)
+    out.update(_coverage(m, det))
     return out
+
+
+def _coverage(m: Matched, det: BoolArray) -> dict[str, float | None]:
+    """cover2_range and its independent samples and 95 % interval over the detected frames
+    with a reported range sigma (see the module's doc); all None without any."""
+    keys = ("cover2_range", "cover2_samples", "cover2_low", "cover2_high")
+    if m.sigma_range_m is None:
+        return dict.fromkeys(keys)
+    sig = m.sigma_range_m
+    has = det & np.isfinite(sig) & (sig > 0.0)
+    if not has.any():
+        return dict.fromkeys(keys)
+    # In frame order, NaN where the band has no scored frame: the correlation's lags stay
+    # in frames across the gaps.
+    z = np.full(len(sig), np.nan)
+    z[has] = (m.range_track_m[has] - m.range_true_m[has]) / sig[has]
+    share = float(np.mean(np.abs(z[has]) <= 2.0))
+    samples = coverage.effective_samples(z)
+    lo, hi = coverage.wilson_interval(share, samples)
+    return dict(zip(keys, (share, samples, lo, hi), strict=True))
 
 
 def _integrity(m: Matched, det: BoolArray, err: FloatArray) -> tuple[int | None, float | None]:
@@ -123,7 +154,8 @@ def format_table(bands: dict[str, dict[str, float | int | None]]) -> str:
     """A plain-text table, one row per band (paper B Tables 1-2 layout, all axes)."""
     head = (f"{'band (m)':>10} {'n_vis':>6} {'det%':>6} "
             + " ".join(f"{a + '_' + s:>8}" for a in "xyz" for s in ("mean", "rmse", "std"))
-            + f" {'r_rmse':>8} {'|r|%':>6} {'wild%':>6} {'overPL':>6} {'e/PL':>5}")  # fmt: skip
+            + f" {'r_rmse':>8} {'|r|%':>6} {'wild%':>6} {'overPL':>6} {'e/PL':>5}"
+            + f" {'2sig':>5} {'indep':>5}")  # fmt: skip
     lines = [head, "-" * len(head)]
 
     def num(v: float | int | None, w: int, scale: float = 1.0, prec: int = 2) -> str:
@@ -135,6 +167,7 @@ def format_table(bands: dict[str, dict[str, float | int | None]]) -> str:
         over = row["over_pl_count"]
         cells += [num(row["range_rmse_m"], 8), num(row["range_mean_abs_pct"], 6),
                   num(row["wild_rate"], 6, 100, 1), f"{'-' if over is None else over:>6}",
-                  num(row["max_error_over_pl"], 5)]  # fmt: skip
+                  num(row["max_error_over_pl"], 5), num(row["cover2_range"], 5),
+                  num(row["cover2_samples"], 5, prec=0)]  # fmt: skip
         lines.append(" ".join(cells))
     return "\n".join(lines)

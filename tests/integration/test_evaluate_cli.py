@@ -340,3 +340,44 @@ def test_truth_csv_integrity_against_the_protection_level(run_dir: Path, tmp_pat
     assert want > 0
     assert allb["over_pl_count"] == want
     assert allb["max_error_over_pl"] == pytest.approx(2.0, rel=1e-3)
+
+
+def test_truth_csv_coverage_of_the_reported_range_sigma(
+    run_dir: Path, track_csv: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A track 1 % long everywhere whose reported range sigma is 1 % of the range, except on
+    every fourth frame (0.4 %): those frames fall outside 2 sigma, the rest inside. The
+    error is the same on every frame, so its samples are few and the interval wide."""
+    path = tmp_path / "track_sigma.csv"
+    inside = outside = 0
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        wr = csv.writer(fh)
+        wr.writerow(["frame", "time_s", "valid", "range_m", "x_m", "y_m", "z_m",
+                     "sigma_track_range_m"])  # fmt: skip
+        for r in _rows(run_dir / "truth.csv"):
+            f = int(r["frame"])
+            if r["visible"] != "1":
+                wr.writerow([f, r["time_s"], 0, "", "", "", "", ""])
+                continue
+            p = np.array([float(r[k]) for k in ("x_m", "y_m", "z_m")]) * SCALE
+            sigma = (0.004 if f % 4 == 0 else 0.01) * float(r["range_m"])
+            outside += f % 4 == 0
+            inside += f % 4 != 0
+            wr.writerow([f, r["time_s"], 1, f"{np.linalg.norm(p):.6f}",
+                         *(f"{v:.6f}" for v in p), f"{sigma:.6f}"])  # fmt: skip
+    js = tmp_path / "m.json"
+    code = main(["evaluate", "--track", str(path), "--truth", str(run_dir / "truth.csv"),
+                 "--out", str(tmp_path / "ev"), "--json", str(js)])  # fmt: skip
+    assert code == 0
+    allb = json.loads(js.read_text(encoding="utf-8"))["bands"]["all"]
+    assert allb["cover2_range"] == pytest.approx(inside / (inside + outside), abs=1e-9)
+    assert 1.0 <= allb["cover2_samples"] <= inside + outside
+    assert allb["cover2_low"] <= allb["cover2_range"] <= allb["cover2_high"]
+    out = capsys.readouterr().out
+    assert "2sig" in out and "indep" in out
+    # Without the column there is nothing to score.
+    code = main(["evaluate", "--track", str(track_csv), "--truth",
+                 str(run_dir / "truth.csv"), "--out", str(tmp_path / "ev2"), "--json",
+                 str(js)])  # fmt: skip
+    assert code == 0
+    assert json.loads(js.read_text(encoding="utf-8"))["bands"]["all"]["cover2_range"] is None

@@ -76,7 +76,22 @@ def _hand(m: Matched, lo: float, hi: float) -> dict[str, float | None]:
         ]
         out["over_pl_count"] = sum(r > 1.0 for r in ratios)
         out["max_error_over_pl"] = max(ratios)
+    out["cover2_range"] = None
+    if m.sigma_range_m is not None:
+        sig = m.sigma_range_m
+        inside = [abs(m.range_track_m[i] - m.range_true_m[i]) <= 2 * sig[i] for i in det]
+        out["cover2_range"] = sum(inside) / len(inside)
     return out
+
+
+# Computed by service.evaluation.coverage (tested there); checked below on their own.
+SAMPLE_KEYS = ("cover2_samples", "cover2_low", "cover2_high")
+
+
+def _with_sigma(m: Matched) -> Matched:
+    """A reported range sigma of 0.5-2 % of the range: some errors fall outside 2 sigma."""
+    frac = 0.005 + 0.015 * np.random.default_rng(5).random(len(m.t_s))
+    return dataclasses.replace(m, sigma_range_m=frac * m.range_true_m)
 
 
 @pytest.mark.parametrize("with_pl", [False, True], ids=["no-pl", "pl"])
@@ -86,12 +101,14 @@ def test_band_matches_hand_computation(key: str, lo: float, hi: float, with_pl: 
     if with_pl:
         # a protection level of 1-4 % of the range: some rows' errors exceed it
         frac = 0.01 + 0.03 * np.random.default_rng(3).random(len(m.t_s))
-        m = dataclasses.replace(m, protection_level_m=frac * m.range_true_m)
+        m = _with_sigma(dataclasses.replace(m, protection_level_m=frac * m.range_true_m))
     got = all_bands(m)[key]
     want = _hand(m, lo, hi)
     assert set(got) == set(METRIC_KEYS)
     for k in METRIC_KEYS:
-        if want[k] is None:
+        if k in SAMPLE_KEYS:
+            assert (got[k] is None) == (want["cover2_range"] is None), k
+        elif want[k] is None:
             assert got[k] is None, k
         else:
             assert got[k] == pytest.approx(want[k], rel=1e-9, abs=1e-9), k
@@ -105,6 +122,27 @@ def test_rows_without_a_protection_level_are_not_scored_for_integrity() -> None:
     b = all_bands(none)["all"]
     assert b["over_pl_count"] is None and b["max_error_over_pl"] is None
     assert "overPL" in format_table(all_bands(none))
+
+
+def test_the_coverage_rests_on_its_independent_samples() -> None:
+    # White range errors: about one sample a scored frame, and the interval holds the share.
+    m = _with_sigma(_constructed()[0])
+    b = all_bands(m)["all"]
+    n_scored = int(np.sum(m.visible & m.detected))
+    assert b["cover2_samples"] == pytest.approx(n_scored, rel=0.3)
+    assert b["cover2_low"] <= b["cover2_range"] <= b["cover2_high"]
+    # Range errors of 1 sigma (1 % of the range), each held for 20 frames (a slow error):
+    # a twentieth of the samples, and a wider interval.
+    n = len(m.t_s)
+    sigma = 0.01 * m.range_true_m
+    slow = np.repeat(np.random.default_rng(7).normal(size=n // 20), 20) * sigma
+    held = dataclasses.replace(m, range_track_m=m.range_true_m + slow, sigma_range_m=sigma,
+                               detected=np.ones(n, bool), visible=np.ones(n, bool))  # fmt: skip
+    h = all_bands(held)["all"]
+    assert h["cover2_samples"] == pytest.approx(n / 20, rel=0.3)
+    assert h["cover2_high"] - h["cover2_low"] > b["cover2_high"] - b["cover2_low"]
+    text = format_table(all_bands(m))
+    assert "2sig" in text and "indep" in text
 
 
 def test_known_offsets_are_recovered_in_a_clean_band() -> None:
