@@ -5,7 +5,9 @@ from __future__ import annotations
 import csv
 import json
 import struct
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -312,31 +314,43 @@ def test_clock_offset_with_truth_csv(
     assert "--clock-offset applies to GPS truth" in err
 
 
-def test_truth_csv_integrity_against_the_protection_level(run_dir: Path, tmp_path: Path) -> None:
-    """A track 1 % long everywhere whose protection level is 2 % of the range, except on
-    every tenth frame (0.5 %): exactly those frames are integrity failures, at 2 x PL."""
-    path = tmp_path / "track_pl.csv"
-    want = 0
+def _long_track(run_dir: Path, path: Path, column: str, frac: Callable[[int], float]) -> int:
+    """A track SCALE long on every visible frame, with `column` = frac(frame) x the true
+    range; returns the number of valid rows written."""
+    n = 0
     with path.open("w", newline="", encoding="utf-8") as fh:
         wr = csv.writer(fh)
-        wr.writerow(["frame", "time_s", "valid", "range_m", "x_m", "y_m", "z_m",
-                     "protection_level_m"])  # fmt: skip
+        wr.writerow(["frame", "time_s", "valid", "range_m", "x_m", "y_m", "z_m", column])
         for r in _rows(run_dir / "truth.csv"):
             f = int(r["frame"])
             if r["visible"] != "1":
                 wr.writerow([f, r["time_s"], 0, "", "", "", "", ""])
                 continue
             p = np.array([float(r[k]) for k in ("x_m", "y_m", "z_m")]) * SCALE
-            rng = float(r["range_m"])
-            pl = (0.005 if f % 10 == 0 else 0.02) * rng
-            want += f % 10 == 0
+            value = frac(f) * float(r["range_m"])
             wr.writerow([f, r["time_s"], 1, f"{np.linalg.norm(p):.6f}",
-                         *(f"{v:.6f}" for v in p), f"{pl:.6f}"])  # fmt: skip
-    js = tmp_path / "m.json"
-    code = main(["evaluate", "--track", str(path), "--truth", str(run_dir / "truth.csv"),
-                 "--out", str(tmp_path / "ev"), "--json", str(js)])  # fmt: skip
+                         *(f"{v:.6f}" for v in p), f"{value:.6f}"])  # fmt: skip
+            n += 1
+    return n
+
+
+def _evaluate_all_band(run_dir: Path, track: Path, out_dir: Path) -> dict[str, Any]:
+    js = out_dir.with_suffix(".json")
+    code = main(["evaluate", "--track", str(track), "--truth", str(run_dir / "truth.csv"),
+                 "--out", str(out_dir), "--json", str(js)])  # fmt: skip
     assert code == 0
-    allb = json.loads(js.read_text(encoding="utf-8"))["bands"]["all"]
+    band: dict[str, Any] = json.loads(js.read_text(encoding="utf-8"))["bands"]["all"]
+    return band
+
+
+def test_truth_csv_integrity_against_the_protection_level(run_dir: Path, tmp_path: Path) -> None:
+    """A track 1 % long everywhere whose protection level is 2 % of the range, except on
+    every tenth frame (0.5 %): exactly those frames are integrity failures, at 2 x PL."""
+    path = tmp_path / "track_pl.csv"
+    _long_track(run_dir, path, "protection_level_m", lambda f: 0.005 if f % 10 == 0 else 0.02)
+    want = sum(r["visible"] == "1" and int(r["frame"]) % 10 == 0
+               for r in _rows(run_dir / "truth.csv"))  # fmt: skip
+    allb = _evaluate_all_band(run_dir, path, tmp_path / "ev")
     assert want > 0
     assert allb["over_pl_count"] == want
     assert allb["max_error_over_pl"] == pytest.approx(2.0, rel=1e-3)
@@ -349,35 +363,15 @@ def test_truth_csv_coverage_of_the_reported_range_sigma(
     every fourth frame (0.4 %): those frames fall outside 2 sigma, the rest inside. The
     error is the same on every frame, so its samples are few and the interval wide."""
     path = tmp_path / "track_sigma.csv"
-    inside = outside = 0
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        wr = csv.writer(fh)
-        wr.writerow(["frame", "time_s", "valid", "range_m", "x_m", "y_m", "z_m",
-                     "sigma_track_range_m"])  # fmt: skip
-        for r in _rows(run_dir / "truth.csv"):
-            f = int(r["frame"])
-            if r["visible"] != "1":
-                wr.writerow([f, r["time_s"], 0, "", "", "", "", ""])
-                continue
-            p = np.array([float(r[k]) for k in ("x_m", "y_m", "z_m")]) * SCALE
-            sigma = (0.004 if f % 4 == 0 else 0.01) * float(r["range_m"])
-            outside += f % 4 == 0
-            inside += f % 4 != 0
-            wr.writerow([f, r["time_s"], 1, f"{np.linalg.norm(p):.6f}",
-                         *(f"{v:.6f}" for v in p), f"{sigma:.6f}"])  # fmt: skip
-    js = tmp_path / "m.json"
-    code = main(["evaluate", "--track", str(path), "--truth", str(run_dir / "truth.csv"),
-                 "--out", str(tmp_path / "ev"), "--json", str(js)])  # fmt: skip
-    assert code == 0
-    allb = json.loads(js.read_text(encoding="utf-8"))["bands"]["all"]
-    assert allb["cover2_range"] == pytest.approx(inside / (inside + outside), abs=1e-9)
-    assert 1.0 <= allb["cover2_samples"] <= inside + outside
+    n = _long_track(run_dir, path, "sigma_track_range_m", lambda f: 0.004 if f % 4 == 0 else 0.01)
+    outside = sum(r["visible"] == "1" and int(r["frame"]) % 4 == 0
+                  for r in _rows(run_dir / "truth.csv"))  # fmt: skip
+    allb = _evaluate_all_band(run_dir, path, tmp_path / "ev")
+    assert 0 < outside < n
+    assert allb["cover2_range"] == pytest.approx((n - outside) / n, abs=1e-9)
+    assert 1.0 <= allb["cover2_samples"] <= n
     assert allb["cover2_low"] <= allb["cover2_range"] <= allb["cover2_high"]
     out = capsys.readouterr().out
     assert "2sig" in out and "indep" in out
     # Without the column there is nothing to score.
-    code = main(["evaluate", "--track", str(track_csv), "--truth",
-                 str(run_dir / "truth.csv"), "--out", str(tmp_path / "ev2"), "--json",
-                 str(js)])  # fmt: skip
-    assert code == 0
-    assert json.loads(js.read_text(encoding="utf-8"))["bands"]["all"]["cover2_range"] is None
+    assert _evaluate_all_band(run_dir, track_csv, tmp_path / "ev2")["cover2_range"] is None

@@ -124,13 +124,18 @@ def test_rows_without_a_protection_level_are_not_scored_for_integrity() -> None:
     assert "overPL" in format_table(all_bands(none))
 
 
+def _num(v: float | int | None) -> float:
+    assert v is not None
+    return float(v)
+
+
 def test_the_coverage_rests_on_its_independent_samples() -> None:
     # White range errors: about one sample a scored frame, and the interval holds the share.
     m = _with_sigma(_constructed()[0])
     b = all_bands(m)["all"]
     n_scored = int(np.sum(m.visible & m.detected))
     assert b["cover2_samples"] == pytest.approx(n_scored, rel=0.3)
-    assert b["cover2_low"] <= b["cover2_range"] <= b["cover2_high"]
+    assert _num(b["cover2_low"]) <= _num(b["cover2_range"]) <= _num(b["cover2_high"])
     # Range errors of 1 sigma (1 % of the range), each held for 20 frames (a slow error):
     # a twentieth of the samples, and a wider interval.
     n = len(m.t_s)
@@ -140,7 +145,8 @@ def test_the_coverage_rests_on_its_independent_samples() -> None:
                                detected=np.ones(n, bool), visible=np.ones(n, bool))  # fmt: skip
     h = all_bands(held)["all"]
     assert h["cover2_samples"] == pytest.approx(n / 20, rel=0.3)
-    assert h["cover2_high"] - h["cover2_low"] > b["cover2_high"] - b["cover2_low"]
+    width = _num(h["cover2_high"]) - _num(h["cover2_low"])
+    assert width > _num(b["cover2_high"]) - _num(b["cover2_low"])
     text = format_table(all_bands(m))
     assert "2sig" in text and "indep" in text
 
