@@ -92,7 +92,9 @@ def chain_from_setup(
         # today's default (the refusal of off-centre spans came with it and replays anyway).
         crab_deg = float(chain.get("unmeasured_crab_deg", UNMEASURED_CRAB_DEG))
         if not 0.0 <= crab_deg <= MAX_UNMEASURED_CRAB_DEG:
-            raise ValueError(f"unmeasured_crab_deg {crab_deg} not in [0, 45]")
+            raise ValueError(
+                f"unmeasured_crab_deg {crab_deg} not in [0, {MAX_UNMEASURED_CRAB_DEG:g}]"
+            )
         cfg = station_chain(
             wingspan_m, station, None if fin is None else float(fin), float(chain["tip_chord_m"]),
             speed_range, unmeasured_crab_deg=crab_deg,
