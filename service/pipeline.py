@@ -251,7 +251,11 @@ class ChainConfig:
     5.5 sigma, above the Gaussian protection level on 11 valid rows). 1.0 px: no valid row
     above it on the seed 1-4 approaches at 10 and 20 deg and the seed-1 six scenarios, both
     codecs, at a cost of 8-9 % of the approaches' valid rows at 20 deg (~2 % of the six
-    scenarios'; docs/core.md, session 14);
+    scenarios'; docs/core.md, session 14). 1.5 px (session 17): held-out seed 9 (mp4v) had 5
+    valid rows at 1.0-1.11 x the 1 px bound, a new track at 490 m on spans 3.6 px short;
+    1.5 px is the smallest step of 0.25 px with none over it on seeds 1-9 and 17-20 (fresh)
+    and the seed-1 six scenarios, both codecs (worst 0.95 x), at a cost of 2.5-6.5 % of the
+    valid rows;
     motion_window_s / motion_min_fixes / motion_min_span_s / motion_k: the evidence of motion
     (`_moving`): a straight-line fit over the fixes of the last motion_window_s (at least
     motion_min_fixes of them spanning motion_min_span_s) must show a speed motion_k sigma
@@ -348,7 +352,7 @@ class ChainConfig:
     span_floor_px: float = 0.7
     line_span_floor_px: float = 1.2
     min_span_floor_px: float = 0.15
-    pl_span_bias_px: float = 1.0
+    pl_span_bias_px: float = 1.5
     scatter_floor_k: float = 0.7
     bearing_scatter_k: float = 0.6
     residual_median_k: float = 1.0
