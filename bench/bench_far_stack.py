@@ -84,9 +84,10 @@ def main(argv: list[str] | None = None) -> int:
         max_range_rate_sigma_mps=integrity.RANGE_RATE_SIGMA_MPS,
     )
     filt = ApproachFilter(up_cam=bt._up_cam(sc))
+    fin_arm_m, tip_chord_m = bt.aircraft_model(b)
     cfg = ChainConfig(wingspan_m=b, tracker=filt, integrity=icfg,
-                      bearing_floor_px=bt.BEARING_FLOOR_PX, fin_arm_m=bt.FIN_ARM_M * b / 8.5,
-                      tip_chord_m=bt.TIP_CHORD_M * b / 8.5, sun_cam=bt._sun_cam(sc))  # fmt: skip
+                      bearing_floor_px=bt.BEARING_FLOOR_PX, fin_arm_m=fin_arm_m,
+                      tip_chord_m=tip_chord_m, sun_cam=bt._sun_cam(sc))  # fmt: skip
     truth = list(csv.DictReader((run / "truth.csv").open(encoding="utf-8")))
     f_px = math.sqrt(cam.fx * cam.fy)
     state = initial_state(cam, cfg)

@@ -64,7 +64,7 @@ def _record(run: Path, video: Path | None) -> dict[int, dict[str, Any]]:
     sc_meta = meta.get("scenario", meta)
     sc = make_scenario("approach", seed=int(sc_meta["seed"]))
     wingspan = float(sc_meta.get("wingspan_m", 8.5))
-    scale = wingspan / 8.5
+    fin_arm_m, tip_chord_m = bt.aircraft_model(wingspan)
     cam = load_camera(run / "camera.yaml")
     filt = ApproachFilter(up_cam=bt._up_cam(sc), crab_rad=0.0)
     icfg = integrity.IntegrityConfig(
@@ -74,7 +74,7 @@ def _record(run: Path, video: Path | None) -> dict[int, dict[str, Any]]:
     cfg = pl.ChainConfig(
         wingspan_m=wingspan, tracker=filt, integrity=icfg,
         bearing_floor_px=icfg.bearing_floor_rad * cam.fx,
-        fin_arm_m=bt.FIN_ARM_M * scale, tip_chord_m=bt.TIP_CHORD_M * scale,
+        fin_arm_m=fin_arm_m, tip_chord_m=tip_chord_m,
     )  # fmt: skip
     kept: dict[int, dict[str, Any]] = {}
     seq = {"frame": -1}

@@ -159,6 +159,16 @@ def _fix_arrays(fixes: list[CameraFix | None], ts: list[float]) -> dict[str, np.
     return {"t_s": np.asarray(ts), "pos": pos, "cov": cov, "rs": rs}
 
 
+def aircraft_model(wingspan_m: float, heading: str = "aircraft") -> tuple[float | None, float]:
+    """(fin_arm_m, tip_chord_m) the benches configure: with heading "aircraft" the
+    simulator's aircraft scaled to the wingspan (fin cue and span model with the tip chord),
+    with "paper" neither (paper B's cos psi from the track)."""
+    if heading != "aircraft":
+        return None, 0.0
+    scale = wingspan_m / 8.5
+    return FIN_ARM_M * scale, TIP_CHORD_M * scale
+
+
 def _chain(
     run: Path,
     filt: TrackStage,
@@ -170,15 +180,11 @@ def _chain(
     wingspan = json.loads((run / "scenario.json").read_text(encoding="utf-8"))["scenario"][
         "wingspan_m"
     ]
-    scale = float(wingspan) / 8.5
-    # heading "aircraft": the aircraft's fin arm and tip chord are configured (image yaw,
-    # span model with the tip chord); "paper": neither (paper B's cos psi from the track).
-    known = heading == "aircraft"
+    fin_arm_m, tip_chord_m = aircraft_model(float(wingspan), heading)
     cfg = ChainConfig(wingspan_m=float(wingspan), tracker=filt, integrity=icfg,
-                      bearing_floor_px=icfg.bearing_floor_rad * cam.fx,
-                      fin_arm_m=FIN_ARM_M * scale if known else None,
-                      tip_chord_m=TIP_CHORD_M * scale if known else 0.0,
-                      sun_cam=sun_cam if known else None)  # fmt: skip
+                      bearing_floor_px=icfg.bearing_floor_rad * cam.fx, fin_arm_m=fin_arm_m,
+                      tip_chord_m=tip_chord_m,
+                      sun_cam=sun_cam if fin_arm_m is not None else None)  # fmt: skip
     state = initial_state(cam, cfg)
     outs: list[tuple[TrackOutput, TrackState | None]] = []
     fixes: list[CameraFix | None] = []
@@ -300,7 +306,7 @@ def _score(name: str, outs: list[Any], truth: Truth, fps: float) -> Run:
     trk = np.full((n, 3), np.nan)
     det = np.zeros(n, bool)
     inside = inside3 = not_vis = wild = over_pl = 0
-    z_signed = np.full(n, np.nan)  # range error / sigma of the scored valid frames
+    sig_range = np.full(n, np.nan)  # the reported range sigma of the scored valid frames
     far_dz: list[float] = []  # confirmed at 1.5-2.5 km, valid or not (none is valid there)
     for i in range(n):
         out = outs[i][0]
@@ -320,24 +326,26 @@ def _score(name: str, outs: list[Any], truth: Truth, fps: float) -> Run:
         u = out.pos_cam_m / rng
         sig_r = math.sqrt(float(u @ out.cov_cam_m2 @ u))
         inside += abs(rng - float(truth.range_m[i])) <= 2.0 * sig_r
-        z_signed[i] = (rng - float(truth.range_m[i])) / sig_r if sig_r > 0 else np.nan
+        sig_range[i] = sig_r
         inside3 += float(err @ np.linalg.solve(out.cov_cam_m2, err)) <= 8.0249  # chi2 3dof 95.45%
         wild += float(np.linalg.norm(err)) > 0.2 * float(truth.range_m[i])
         pl = out.protection_level_m
         over_pl += pl is not None and float(np.linalg.norm(err)) > pl
     m = Matched(
         np.arange(n, dtype=float), truth.pos[:n], trk, truth.range_m[:n],
-        np.linalg.norm(trk, axis=1), truth.visible[:n], det,
+        np.linalg.norm(trk, axis=1), truth.visible[:n], det, sigma_range_m=sig_range,
     )  # fmt: skip
     six = truth.visible[:n] & (truth.span_px[:n] >= 6.0)
     nd = max(int(det.sum()), 1)
     extra: dict[str, float] = {}
     if far_dz:
         extra["far_confirmed_z_rmse_m"] = math.sqrt(float(np.mean(np.square(far_dz))))
-    return Run(name, all_bands(m), inside / nd, inside3 / nd,
+    bands = all_bands(m)
+    samples = bands["all"]["cover2_samples"]  # service.evaluation.coverage, on these frames
+    return Run(name, bands, inside / nd, inside3 / nd,
                float(det[six].mean()) if six.any() else math.nan, not_vis, wild,
                int(det.sum()) + not_vis, fps, extra, over_pl,
-               coverage.effective_samples(z_signed), int(det.sum()))  # fmt: skip
+               math.nan if samples is None else float(samples), int(det.sum()))  # fmt: skip
 
 
 def pooled_coverage(runs: list[Run]) -> str:

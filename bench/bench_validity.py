@@ -114,11 +114,10 @@ def _cfg(
     # The aircraft model bench_tracking configures (its heading "aircraft", the default):
     # without it the protection level would carry the unmeasured crab's allowance, which the
     # recorded chain did not.
-    scale = wingspan / 8.5
+    fin_arm_m, tip_chord_m = bt.aircraft_model(wingspan)
     cfg = pipeline.ChainConfig(wingspan_m=wingspan, integrity=icfg,
-                               bearing_floor_px=bt.BEARING_FLOOR_PX,
-                               fin_arm_m=bt.FIN_ARM_M * scale,
-                               tip_chord_m=bt.TIP_CHORD_M * scale)  # fmt: skip
+                               bearing_floor_px=bt.BEARING_FLOOR_PX, fin_arm_m=fin_arm_m,
+                               tip_chord_m=tip_chord_m)  # fmt: skip
     cfg = replace(cfg, integrity=replace(cfg.integrity, **(monitor or {})))
     return cam, replace(cfg, **(overrides or {}))
 

@@ -130,6 +130,7 @@ MAX_REL_ERROR = 10.0
 UNMEASURED_CRAB_DEG = 15.0
 MAX_UNMEASURED_CRAB_DEG = 45.0
 
+
 @dataclass(frozen=True, slots=True)
 class ChainConfig:
     """Tuning of the chain. wingspan_m is the only required field.
