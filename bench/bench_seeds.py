@@ -3,7 +3,7 @@ and a chain change that helps on one seed often hurts on another (docs/core.md, 
 
     .venv/bin/python bench/bench_seeds.py [--work DIR] [--seeds 1,2,3,4] [--only approach]
         [--codec mp4v|h264|... [--bitrate-mbps X]] [--no-sun] [--heading aircraft|paper]
-        [--smooth]
+        [--smooth] [--background chain|ideal]
 
 Each seed is rendered once into WORK/seed<N>/<scenario> (bench_tracking's renders, reused
 while the scenario definition and codec are unchanged; keep one WORK per codec), run through
@@ -70,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--smooth", action="store_true", help="as bench_tracking --smooth")
     ap.add_argument("--hfov-deg", type=bt._hfov_deg, default=None,
                     help="as bench_tracking --hfov-deg")  # fmt: skip
+    ap.add_argument("--background", choices=("chain", "ideal"), default="chain",
+                    help="as bench_tracking --background")  # fmt: skip
     args = ap.parse_args(argv)
     try:
         seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
@@ -83,7 +85,8 @@ def main(argv: list[str] | None = None) -> int:
     table: dict[str, list[tuple[int, list[float]]]] = {n: [] for n in names}
     runs: dict[str, list[bt.Run]] = {n: [] for n in names}
     for seed in seeds:
-        flags = ["--seed", str(seed), "--codec", args.codec, "--heading", args.heading]
+        flags = ["--seed", str(seed), "--codec", args.codec, "--heading", args.heading,
+                 "--background", args.background]  # fmt: skip
         if args.bitrate_mbps is not None:
             flags += ["--bitrate-mbps", str(args.bitrate_mbps)]
         if args.no_sun:
@@ -102,6 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     sun = "no sun" if args.no_sun else "the scenario's sun"
     kind = "offline smoothed track (--smooth)" if args.smooth else "causal track"
     lens = "" if args.hfov_deg is None else f", HFOV {args.hfov_deg:g} deg"
+    if args.background == "ideal":
+        lens += ", ideal background (what-if)"
     print(f"codec {args.codec}, heading model {args.heading}, {sun}, seeds {args.seeds}, "
           f"{kind}{lens}")  # fmt: skip
     for name in names:

@@ -19,6 +19,11 @@ default mp4v); another codec or rate re-renders, so keep one WORK per codec.
 --smooth scores what `track --smooth` writes (offline only): each track's RTS-smoothed
 positions (service.tracking.filter.smooth_outputs); validity and the reported covariance
 stay the causal monitor's. The live station is causal: its figures are the ones without it.
+
+--background ideal (a what-if, not a product mode): before every frame the chain's background
+mean is replaced by the scene rendered without the aircraft and without sensor noise (the
+same clouds, drift, jitter and light; service.sim.render.Renderer): what a perfect background
+model is worth. The frames are still the coded video, so the codec and the noise remain.
 """
 
 from __future__ import annotations
@@ -49,7 +54,7 @@ from service.evaluation import coverage  # noqa: E402
 from service.evaluation.tables import Matched, all_bands  # noqa: E402
 from service.geometry.sun import sun_in_camera  # noqa: E402
 from service.geometry.wingspan_range import fix_from_measurement  # noqa: E402
-from service.pipeline import ChainConfig, initial_state, step  # noqa: E402
+from service.pipeline import ChainConfig, ChainState, initial_state, step  # noqa: E402
 from service.sim.encode import CODECS, VideoSpec, video_spec  # noqa: E402
 from service.sim.output import simulate_to_dir, video_path  # noqa: E402
 from service.sim.render import Renderer  # noqa: E402
@@ -169,12 +174,33 @@ def aircraft_model(wingspan_m: float, heading: str = "aircraft") -> tuple[float 
     return FIN_ARM_M * scale, TIP_CHORD_M * scale
 
 
+class _SkyOnly(Renderer):
+    """The scenario's scene without the aircraft and without sensor noise (--background
+    ideal)."""
+
+    def _draw_mesh(self, *args: Any, **kwargs: Any) -> None:
+        return None
+
+    def _add_noise(self, *args: Any, **kwargs: Any) -> None:
+        return None
+
+
+def _ideal_background(state: ChainState, sky: _SkyOnly, frame: int) -> ChainState:
+    """state with its background mean replaced by the sky rendered for this frame."""
+    if state.bg is None:
+        return state
+    mean = np.asarray(cv2.cvtColor(sky.render(frame)[0], cv2.COLOR_BGR2GRAY), np.float32)
+    bg = dataclasses.replace(state.bg, mean=mean, edge=None, local_edge=None, local_edge_box=None)
+    return dataclasses.replace(state, bg=bg)
+
+
 def _chain(
     run: Path,
     filt: TrackStage,
     icfg: integrity.IntegrityConfig,
     heading: str = "aircraft",
     sun_cam: tuple[float, float, float] | None = None,
+    sky: _SkyOnly | None = None,
 ) -> list[Any]:
     cam = load_camera(run / "camera.yaml")
     wingspan = json.loads((run / "scenario.json").read_text(encoding="utf-8"))["scenario"][
@@ -191,6 +217,8 @@ def _chain(
     ts: list[float] = []
     with VideoFileSource(str(video_path(run))) as src:
         while (frame := src.read()) is not None:
+            if sky is not None:
+                state = _ideal_background(state, sky, frame.seq)
             state, out = step(state, frame)  # the chain applies the integrity monitor
             outs.append((out, state.track))
             fixes.append(out.fix)
@@ -516,6 +544,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="render with this horizontal field of view instead of the scenario's 20 deg (a "
         "what-if for the lens; keep one WORK per field of view)",
     )  # fmt: skip
+    ap.add_argument(
+        "--background", choices=("chain", "ideal"), default="chain",
+        help="chain: the chain's own background model; ideal: replaced before every frame "
+        "by the scene rendered without aircraft and noise (a what-if: what a perfect "
+        "background is worth)",
+    )  # fmt: skip
     return ap
 
 
@@ -550,7 +584,8 @@ def run_scenario(name: str, args: argparse.Namespace, work: Path, video: VideoSp
         else:
             stage = CvTracker() if args.stage == "cv" else filt
             sun = None if args.no_sun else _sun_cam(sc)
-            outs = _chain(run, stage, icfg, args.heading, sun)
+            sky = _SkyOnly(sc) if args.background == "ideal" else None
+            outs = _chain(run, stage, icfg, args.heading, sun, sky)
             if args.smooth and isinstance(stage, ApproachFilter):
                 states = [track for _, track in outs]
                 outs = list(zip(smooth_outputs(outs, stage), states, strict=True))
