@@ -1667,7 +1667,14 @@ def _maybe_update_background(
 
     region: the aircraft's shape inside keep (keep_fill="aircraft"): only it keeps the old
     background, the rest of the box is blended like the sky around it. gray: the frame in
-    grey if the caller has it."""
+    grey if the caller has it.
+
+    The refresh's noise estimate is taken against the background the frame was just blended
+    into, so it reads the difference's noise times (1 - alpha): 0.76 at bg_alpha_per_s 2,
+    the rate the thresholds (k_sigma, min_threshold, ...) were tuned with. A faster blend
+    lowers it further (0.56 at 4 per second: on H.264, which keeps the sensor noise, half
+    the span fixes were lost), so bg_alpha_per_s cannot be changed alone (docs/core.md,
+    session 18)."""
     cfg = state.cfg
     n = bg.frames_since_update + 1
     sigma = 0.8 * bg.noise_sigma + 0.2 * noise if noise_is_fresh else bg.noise_sigma
