@@ -599,6 +599,9 @@ def run_scenario(name: str, args: argparse.Namespace, work: Path, video: VideoSp
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
+    if args.background == "ideal" and (args.replay or args.vision == "oracle"):
+        # Neither runs the chain's background: the flag would be silently ignored.
+        ap.error("--background ideal needs the whole chain: not with --replay or --vision oracle")
     video = video_spec(args.codec, args.bitrate_mbps)
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)

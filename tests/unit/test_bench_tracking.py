@@ -78,3 +78,11 @@ def test_ideal_background_is_the_sky_of_the_same_frame_without_aircraft_or_noise
     assert np.array_equal(new.bg.mean, cv2.cvtColor(clear, cv2.COLOR_BGR2GRAY))
     assert new.bg.edge is None and new.bg.local_edge is None and new.bg.local_edge_box is None
     assert (new.bg.noise_sigma, new.bg.frames_since_update) == (1.5, 2)
+
+
+def test_ideal_background_is_refused_where_no_chain_runs() -> None:
+    bt = load_bench("bench_tracking")
+    for extra in (["--replay"], ["--vision", "oracle"]):
+        with pytest.raises(SystemExit) as exc:
+            bt.main(["--background", "ideal", "--only", "approach", *extra])
+        assert exc.value.code == 2
